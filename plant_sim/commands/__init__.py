@@ -1,0 +1,1 @@
+"""Subcommands of the ``plant-sim`` command line."""

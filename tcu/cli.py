@@ -1,0 +1,52 @@
+"""The ``tcu`` command line: one subcommand per module in :mod:`tcu.commands`.
+
+Each command module exposes ``NAME``, ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``.
+Errors the user can fix (bad config, missing bus) are printed as one line and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+# Modules listed here are loaded lazily so that `tcu --help` stays fast.
+COMMAND_MODULES: tuple[str, ...] = (
+    "tcu.commands.busload",
+)
+
+
+class UserError(Exception):
+    """An error caused by input the user controls; printed without a traceback."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="tcu",
+        description="Transmission control unit for a two-speed EV AMT with a spring-based "
+        "synchronizer. Talks to the vehicle only over CAN (dbc/).",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for module_name in COMMAND_MODULES:
+        module = importlib.import_module(module_name)
+        command = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
+        module.add_arguments(command)
+        command.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._run(args))
+    except UserError as exc:
+        print(f"tcu {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
