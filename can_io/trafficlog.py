@@ -1,0 +1,79 @@
+"""Recording CAN traffic: candump ``-L`` log files (python-can's writer), optionally ASC/BLF.
+
+The ``.log`` format is what ``candump -L`` prints and what ``cantools decode`` and
+``canplayer`` read. Frames without a channel are written with ``default_channel``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import TracebackType
+
+import can
+
+from can_io.bus import BusOpenError
+
+SUPPORTED_SUFFIXES = (".log", ".asc", ".blf")
+
+
+class TrafficLog:
+    """Writes frames to a log file chosen by suffix: ``.log`` (candump -L), ``.asc``, ``.blf``.
+
+    :meth:`write` never raises: a failing disk stops logging and counts ``write_errors``
+    rather than stopping the control loop. Opening fails loudly with :class:`BusOpenError`.
+    """
+
+    def __init__(self, path: str | Path, *, default_channel: str = "vcan0") -> None:
+        self.path = Path(path)
+        suffix = self.path.suffix.lower()
+        if suffix not in SUPPORTED_SUFFIXES:
+            raise BusOpenError(
+                f"log file {self.path}: unsupported suffix {suffix or '(none)'!r} "
+                f"(use {', '.join(SUPPORTED_SUFFIXES)})"
+            )
+        if any(ch.isspace() for ch in default_channel) or not default_channel:
+            raise BusOpenError(f"log channel name {default_channel!r} must be one word")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            writer: can.Listener
+            if suffix == ".log":
+                writer = can.CanutilsLogWriter(self.path, channel=default_channel)
+            elif suffix == ".asc":
+                writer = can.ASCWriter(self.path)
+            else:
+                writer = can.BLFWriter(self.path)
+        except OSError as exc:
+            raise BusOpenError(f"cannot open log file {self.path}: {exc.strerror}") from exc
+        self._writer: can.Listener | None = writer
+        self.frames_written = 0
+        self.write_errors = 0
+
+    def write(self, frame: can.Message) -> None:
+        """Append one frame (sent or received). Never raises."""
+        if self._writer is None:
+            return
+        try:
+            self._writer.on_message_received(frame)
+            self.frames_written += 1
+        except Exception:  # stop logging, keep controlling
+            self.write_errors += 1
+            self.close()
+
+    def close(self) -> None:
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            try:
+                writer.stop()
+            except Exception:
+                self.write_errors += 1
+
+    def __enter__(self) -> TrafficLog:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        self.close()
