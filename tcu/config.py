@@ -1,0 +1,350 @@
+"""Typed, frozen TCU calibration loaded from TOML.
+
+Every section is a frozen dataclass; each numeric field declares its allowed range and unit in
+its metadata, and each section validates itself on construction, so a configuration built in
+code is checked exactly like one read from a file. Unknown keys and out-of-range values raise
+:class:`TcuConfigError` with a one-line message naming the dotted key and the allowed range.
+
+``load_config(None)`` returns the defaults; ``tcu/data/tcu_default.toml`` lists every key with
+its default value and unit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+RPM_TO_RAD_S = 2.0 * math.pi / 60.0
+
+
+class TcuConfigError(ValueError):
+    """A configuration value or key is invalid; the message is one line naming the key."""
+
+
+def _num(default: float, lo: float, hi: float, unit: str) -> Any:
+    return field(default=default, metadata={"range": (lo, hi), "unit": unit})
+
+
+def _choice(default: str, choices: tuple[str, ...]) -> Any:
+    return field(default=default, metadata={"choices": choices})
+
+
+def _fmt(value: float) -> str:
+    return f"{value:g}"
+
+
+class _Section:
+    """Mixin: validates fields against their metadata after construction."""
+
+    SECTION: ClassVar[str] = ""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            key = f"{self.SECTION}.{f.name}"
+            value = getattr(self, f.name)
+            if "range" in f.metadata:
+                lo, hi = f.metadata["range"]
+                unit = f.metadata["unit"]
+                expected_int = isinstance(f.default, int) and not isinstance(f.default, bool)
+                if isinstance(value, bool) or not isinstance(value, int | float):
+                    raise TcuConfigError(
+                        f"{key}: expected a number in [{_fmt(lo)}, {_fmt(hi)}] {unit}, "
+                        f"got {value!r}"
+                    )
+                if expected_int and not isinstance(value, int):
+                    raise TcuConfigError(
+                        f"{key}: expected an integer in [{_fmt(lo)}, {_fmt(hi)}], got {value!r}"
+                    )
+                if not (math.isfinite(value) and lo <= value <= hi):
+                    raise TcuConfigError(
+                        f"{key} = {value!r} is out of range; allowed [{_fmt(lo)}, {_fmt(hi)}] "
+                        f"{unit}".rstrip()
+                    )
+            elif "choices" in f.metadata:
+                choices = f.metadata["choices"]
+                if value not in choices:
+                    raise TcuConfigError(
+                        f"{key} = {value!r} is not allowed; allowed: {', '.join(choices)}"
+                    )
+            elif isinstance(f.default, bool) and not isinstance(value, bool):
+                raise TcuConfigError(f"{key}: expected true or false, got {value!r}")
+        self._check()
+
+    def _check(self) -> None:
+        """Cross-field checks of one section (override)."""
+
+
+@dataclass(frozen=True, slots=True)
+class SchedulerConfig(_Section):
+    """Real-time executive settings (periods in s)."""
+
+    SECTION: ClassVar[str] = "scheduler"
+    base_period_s: float = _num(0.001, 1e-5, 1.0, "s")
+    # sleep until this long before a deadline, then busy-wait the rest on perf_counter_ns
+    spin_window_s: float = _num(200e-6, 0.0, 0.01, "s")
+    # SCHED_FIFO priority; 0 leaves the default scheduler
+    realtime_priority: int = _num(0, 0, 99, "")
+    # CPU to pin the loop to; -1 leaves the affinity alone
+    cpu_affinity: int = _num(-1, -1, 1023, "")
+    # gc.freeze() + gc.disable() before the loop
+    gc_freeze: bool = False
+    overrun_policy: str = _choice("skip", ("skip", "resync"))
+    stats_window: int = _num(100_000, 100, 10_000_000, "samples")
+
+
+@dataclass(frozen=True, slots=True)
+class GeometryConfig(_Section):
+    """The TCU's own calibration of the gearbox geometry (positions in m, ratios -)."""
+
+    SECTION: ClassVar[str] = "geometry"
+    gear1_ratio: float = _num(2.5, 1.0, 20.0, "")
+    gear2_ratio: float = _num(1.3, 0.3, 20.0, "")
+    # sleeve position where a gear is fully engaged (gear 1 at -x, gear 2 at +x)
+    sleeve_engaged_position_m: float = _num(0.0085, 0.001, 0.03, "m")
+    # |x| beyond this counts as engaged
+    engaged_threshold_m: float = _num(0.0075, 0.0005, 0.03, "m")
+    # |x| within this counts as neutral
+    neutral_window_m: float = _num(0.0005, 0.00005, 0.01, "m")
+    # |x| beyond this is physically impossible (sensor fault)
+    travel_max_m: float = _num(0.012, 0.001, 0.05, "m")
+
+    def _check(self) -> None:
+        if not self.gear1_ratio > self.gear2_ratio:
+            raise TcuConfigError(
+                f"geometry.gear1_ratio = {self.gear1_ratio!r} must be larger than "
+                f"geometry.gear2_ratio = {self.gear2_ratio!r}"
+            )
+        if not self.neutral_window_m < self.engaged_threshold_m:
+            raise TcuConfigError(
+                f"geometry.neutral_window_m must be below geometry.engaged_threshold_m "
+                f"({self.engaged_threshold_m!r} m)"
+            )
+        if not self.engaged_threshold_m <= self.sleeve_engaged_position_m:
+            raise TcuConfigError(
+                f"geometry.engaged_threshold_m must be at most "
+                f"geometry.sleeve_engaged_position_m ({self.sleeve_engaged_position_m!r} m)"
+            )
+        if not self.sleeve_engaged_position_m < self.travel_max_m:
+            raise TcuConfigError(
+                f"geometry.travel_max_m must exceed geometry.sleeve_engaged_position_m "
+                f"({self.sleeve_engaged_position_m!r} m)"
+            )
+
+
+@dataclass(frozen=True, slots=True)
+class LimitsConfig(_Section):
+    """Absolute command limits (N, N·m, rad/s)."""
+
+    SECTION: ClassVar[str] = "limits"
+    shift_force_max_n: float = _num(300.0, 1.0, 2000.0, "N")
+    motor_torque_max_nm: float = _num(250.0, 1.0, 2000.0, "N·m")
+    motor_speed_max_rad_s: float = _num(1200.0, 10.0, 5000.0, "rad/s")
+
+
+@dataclass(frozen=True, slots=True)
+class SequencerConfig(_Section):
+    """Shift sequence: per-phase time budgets (s), ramps, retries, plausibility."""
+
+    SECTION: ClassVar[str] = "sequencer"
+    torque_reduction_budget_s: float = _num(0.3, 0.001, 10.0, "s")
+    disengage_budget_s: float = _num(0.2, 0.001, 10.0, "s")
+    speed_sync_budget_s: float = _num(1.0, 0.001, 10.0, "s")
+    engage_budget_s: float = _num(0.3, 0.001, 10.0, "s")
+    torque_restore_budget_s: float = _num(0.5, 0.001, 10.0, "s")
+    safe_neutral_budget_s: float = _num(0.5, 0.001, 10.0, "s")
+    # rate limit of the EM torque command in ramps (N·m/s)
+    torque_ramp_rate_nm_s: float = _num(2500.0, 1.0, 1e6, "N·m/s")
+    # |reported EM torque| below this counts as zero torque
+    torque_zero_tolerance_nm: float = _num(5.0, 0.0, 100.0, "N·m")
+    # engagement attempts after the first (back off to neutral, re-sync, engage again)
+    engage_retries: int = _num(1, 0, 10, "")
+    plausibility_debounce_s: float = _num(0.02, 0.0, 1.0, "s")
+    # |motor/i_g - output shaft| allowed while in gear (at the output shaft)
+    speed_plausibility_tolerance_rad_s: float = _num(10.0, 0.1, 1000.0, "rad/s")
+    # how long a non-latching code (SHIFT_REJECTED, GUARD_LIMITED) stays visible
+    transient_fault_hold_s: float = _num(0.05, 0.0, 10.0, "s")
+    # dt used when the caller passes a non-finite or non-positive dt
+    nominal_dt_s: float = _num(0.001, 1e-5, 0.1, "s")
+
+
+@dataclass(frozen=True, slots=True)
+class SpeedSyncConfig(_Section):
+    """EM active speed synchronisation (paper Section 3.2 step 3, Fig. 8).
+
+    ``mode = "torque"``: the TCU runs a PI on dw = motor/i_target - output shaft (rad/s at the
+    output shaft) and requests a torque; ``mode = "speed"``: the TCU requests the target speed
+    i_target * output shaft speed and the inverter closes the loop.
+    """
+
+    SECTION: ClassVar[str] = "speed_sync"
+    mode: str = _choice("torque", ("torque", "speed"))
+    threshold_rad_s: float = _num(30.0 * RPM_TO_RAD_S, 0.01, 100.0, "rad/s")
+    hold_s: float = _num(0.01, 0.0, 1.0, "s")
+    kp_nm_per_rad_s: float = _num(6.0, 0.0, 1e4, "N·m/(rad/s)")
+    ki_nm_per_rad: float = _num(30.0, 0.0, 1e5, "N·m/rad")
+    torque_limit_nm: float = _num(100.0, 0.0, 2000.0, "N·m")
+
+
+@dataclass(frozen=True, slots=True)
+class ConstantForceConfig(_Section):
+    """Constant shift force (Table 9: 250 N)."""
+
+    SECTION: ClassVar[str] = "strategy.constant"
+    force_n: float = _num(250.0, 0.0, 2000.0, "N")
+    # no force once |target - x| is below this
+    deadband_m: float = _num(0.0, 0.0, 0.005, "m")
+
+
+@dataclass(frozen=True, slots=True)
+class PiPositionConfig(_Section):
+    """PI position control (Table 9: Kp 120, Ki 0.029; read as N/mm and N/(mm·s))."""
+
+    SECTION: ClassVar[str] = "strategy.pi_position"
+    kp_n_per_mm: float = _num(120.0, 0.0, 1e5, "N/mm")
+    ki_n_per_mm_s: float = _num(0.029, 0.0, 1e5, "N/(mm·s)")
+
+
+@dataclass(frozen=True, slots=True)
+class DualPiConfig(_Section):
+    """Dual-loop PI (Table 9): outer mm -> m/s, inner m/s -> N."""
+
+    SECTION: ClassVar[str] = "strategy.dual_pi"
+    outer_kp_m_s_per_mm: float = _num(0.066, 0.0, 100.0, "(m/s)/mm")
+    outer_ki_m_s_per_mm_s: float = _num(0.001, 0.0, 100.0, "(m/s)/(mm·s)")
+    inner_kp_n_per_m_s: float = _num(2000.0, 0.0, 1e6, "N/(m/s)")
+    inner_ki_n_per_m: float = _num(0.1, 0.0, 1e6, "N/m")
+    velocity_limit_m_s: float = _num(0.5, 0.001, 10.0, "m/s")
+
+
+@dataclass(frozen=True, slots=True)
+class FuzzyDualPiConfig(_Section):
+    """Dual-loop fuzzy PI (Table 9, tables 7/8): outer gains Kp0 + ΔKp, Ki0 + ΔKi.
+
+    e (mm) and de/dt (mm/s) are quantised onto {-3..3} by ``ke_per_mm`` and ``kec_per_mm_s``;
+    the defuzzified outputs (on {-3..3}) are scaled by ``kup`` and ``kui``.
+    """
+
+    SECTION: ClassVar[str] = "strategy.fuzzy_dual_pi"
+    outer_kp0_m_s_per_mm: float = _num(0.05, 0.0, 100.0, "(m/s)/mm")
+    outer_ki0_m_s_per_mm_s: float = _num(0.001, 0.0, 100.0, "(m/s)/(mm·s)")
+    inner_kp_n_per_m_s: float = _num(2000.0, 0.0, 1e6, "N/(m/s)")
+    inner_ki_n_per_m: float = _num(0.1, 0.0, 1e6, "N/m")
+    velocity_limit_m_s: float = _num(0.5, 0.001, 10.0, "m/s")
+    ke_per_mm: float = _num(3.0 / 8.5, 1e-6, 1e3, "1/mm")
+    kec_per_mm_s: float = _num(3.0 / 200.0, 1e-6, 1e3, "1/(mm/s)")
+    kup_m_s_per_mm: float = _num(0.01, 0.0, 100.0, "(m/s)/mm")
+    kui_m_s_per_mm_s: float = _num(0.0003, 0.0, 100.0, "(m/s)/(mm·s)")
+
+
+STRATEGY_NAMES: tuple[str, ...] = ("constant", "pi-position", "dual-pi", "fuzzy-dual-pi")
+
+
+@dataclass(frozen=True, slots=True)
+class StrategyConfig(_Section):
+    """Shift-force strategies for engagement and disengagement, with per-strategy gains."""
+
+    SECTION: ClassVar[str] = "strategy"
+    engage: str = _choice("fuzzy-dual-pi", STRATEGY_NAMES)
+    disengage: str = _choice("dual-pi", STRATEGY_NAMES)
+    constant: ConstantForceConfig = field(default_factory=ConstantForceConfig)
+    pi_position: PiPositionConfig = field(default_factory=PiPositionConfig)
+    dual_pi: DualPiConfig = field(default_factory=DualPiConfig)
+    fuzzy_dual_pi: FuzzyDualPiConfig = field(default_factory=FuzzyDualPiConfig)
+
+
+@dataclass(frozen=True, slots=True)
+class GuardConfig(_Section):
+    """Output guard (independent re-check of every command)."""
+
+    SECTION: ClassVar[str] = "guard"
+    # no force towards a not-yet-engaged gear while |dw| of that gear exceeds this
+    engage_speed_difference_max_rad_s: float = _num(45.0 * RPM_TO_RAD_S, 0.01, 200.0, "rad/s")
+
+
+@dataclass(frozen=True, slots=True)
+class TcuConfig(_Section):
+    """Complete TCU calibration."""
+
+    SECTION: ClassVar[str] = ""
+    scheduler: SchedulerConfig = field(default_factory=SchedulerConfig)
+    geometry: GeometryConfig = field(default_factory=GeometryConfig)
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
+    sequencer: SequencerConfig = field(default_factory=SequencerConfig)
+    speed_sync: SpeedSyncConfig = field(default_factory=SpeedSyncConfig)
+    strategy: StrategyConfig = field(default_factory=StrategyConfig)
+    guard: GuardConfig = field(default_factory=GuardConfig)
+
+    def _check(self) -> None:
+        if self.guard.engage_speed_difference_max_rad_s < self.speed_sync.threshold_rad_s:
+            raise TcuConfigError(
+                "guard.engage_speed_difference_max_rad_s must be at least "
+                f"speed_sync.threshold_rad_s ({self.speed_sync.threshold_rad_s:g} rad/s)"
+            )
+        ramp_time_s = self.limits.motor_torque_max_nm / self.sequencer.torque_ramp_rate_nm_s
+        for key in ("torque_reduction_budget_s", "torque_restore_budget_s"):
+            if getattr(self.sequencer, key) < ramp_time_s:
+                raise TcuConfigError(
+                    f"sequencer.{key} must be at least the full ramp time "
+                    f"limits.motor_torque_max_nm / sequencer.torque_ramp_rate_nm_s "
+                    f"= {ramp_time_s:g} s"
+                )
+        if self.speed_sync.torque_limit_nm > self.limits.motor_torque_max_nm:
+            raise TcuConfigError(
+                "speed_sync.torque_limit_nm must be at most limits.motor_torque_max_nm "
+                f"({self.limits.motor_torque_max_nm:g} N·m)"
+            )
+
+
+def _build(cls: type[Any], table: Mapping[str, Any], prefix: str) -> Any:
+    names = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs: dict[str, Any] = {}
+    for key, value in table.items():
+        dotted = f"{prefix}{key}"
+        if key not in names:
+            raise TcuConfigError(
+                f"unknown key '{dotted}' (allowed in this table: {', '.join(sorted(names))})"
+            )
+        f = names[key]
+        nested = f.default_factory if f.default_factory is not dataclasses.MISSING else None
+        if nested is not None and dataclasses.is_dataclass(nested):
+            if not isinstance(value, Mapping):
+                raise TcuConfigError(f"'{dotted}' must be a table [{dotted}]")
+            kwargs[key] = _build(nested, value, f"{dotted}.")
+        elif isinstance(value, Mapping):
+            raise TcuConfigError(f"'{dotted}' must be a value, not a table")
+        else:
+            kwargs[key] = value
+    return cls(**kwargs)
+
+
+def config_from_mapping(table: Mapping[str, Any]) -> TcuConfig:
+    """Build a :class:`TcuConfig` from a parsed TOML document (raises TcuConfigError)."""
+    config = _build(TcuConfig, table, "")
+    assert isinstance(config, TcuConfig)
+    return config
+
+
+def load_config(path: str | Path | None = None) -> TcuConfig:
+    """Load the calibration from a TOML file; ``None`` gives the defaults.
+
+    Raises :class:`TcuConfigError` (one line, naming the key) on unknown keys, wrong types,
+    out-of-range values, unreadable files and TOML syntax errors.
+    """
+    if path is None:
+        return TcuConfig()
+    try:
+        with open(path, "rb") as handle:
+            document = tomllib.load(handle)
+    except OSError as error:
+        raise TcuConfigError(f"cannot read config file {path}: {error.strerror}") from None
+    except tomllib.TOMLDecodeError as error:
+        raise TcuConfigError(f"{path}: invalid TOML: {error}") from None
+    return config_from_mapping(document)
+
+
+DEFAULT_CONFIG_PATH = Path(__file__).with_name("data") / "tcu_default.toml"

@@ -1,0 +1,1 @@
+"""Controllers: PI building block, fuzzy gain scheduling, shift-force strategies, speed sync."""

@@ -1,0 +1,36 @@
+"""EM active speed synchronisation (paper Section 3.2 step 3, Fig. 8).
+
+Speed difference at the output shaft for target gear n: dw = motor_speed / i_n - output_shaft.
+dw > 0 means the motor turns too fast for gear n, so the torque request is negative:
+T = -(kp·dw + ki·∫dw dt), clamped to ±torque_limit_nm (N·m, rad/s).
+"""
+
+from __future__ import annotations
+
+from tcu.config import SpeedSyncConfig
+from tcu.control.pi import PiController
+
+
+def speed_difference_rad_s(motor_speed_rad_s: float, ratio: float, output_rad_s: float) -> float:
+    """dw at the output shaft (rad/s) seen by the synchronizer of the gear with ``ratio``."""
+    return motor_speed_rad_s / ratio - output_rad_s
+
+
+class SpeedSyncController:
+    """PI from dw (rad/s at the output shaft) to an EM torque request (N·m)."""
+
+    def __init__(self, config: SpeedSyncConfig) -> None:
+        self.pi = PiController(config.kp_nm_per_rad_s, config.ki_nm_per_rad, config.torque_limit_nm)
+
+    def reset(self) -> None:
+        """Start from zero torque: the EM torque is zero when synchronisation begins."""
+        self.pi.reset()
+
+    def update(self, speed_difference: float, dt_s: float) -> float:
+        """Torque request in N·m for the measured dw in rad/s."""
+        return -self.pi.update(speed_difference, dt_s)
+
+
+def speed_target_rad_s(output_shaft_rad_s: float, ratio: float) -> float:
+    """Motor speed (rad/s) that makes dw zero for the gear with ``ratio``."""
+    return output_shaft_rad_s * ratio

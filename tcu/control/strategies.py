@@ -1,0 +1,222 @@
+"""Shift-force strategies (paper Section 5), one small interface, selectable by name.
+
+Unit reading of Table 9 (the paper prints no units): sleeve position error in **mm**, sleeve
+velocity in **m/s**, force in **N**. With e ≈ 8.5 mm at the start of a stroke this gives
+120 N/mm · 8.5 mm ≈ 1 kN (saturating) for PI position, and an outer-loop velocity target of
+0.066 (m/s)/mm · 8.5 mm ≈ 0.56 m/s (clamped) with an inner-loop force of 2000 N/(m/s) · 0.1 m/s
+= 200 N, the order of the 150-250 N constant forces of Sections 3.3 and 4. Reading velocity in
+mm/s would make the inner loop 1000× weaker (0.2 N per 0.1 m/s), which cannot move a sleeve.
+
+Every strategy clamps its output to ±``force_limit_n`` and uses conditional-integration
+anti-windup (see :class:`tcu.control.pi.PiController`). ``reset`` seeds a strategy from the
+measured state at the start of a stroke (bumpless start): integrators cleared, the travel
+direction taken from the measurement, no stale set-point or error memory; the error rate
+de/dt used by the fuzzy scheduler is computed from the measured sleeve velocity (de/dt = -v
+for a fixed target), so there is no differentiator to seed and no first-sample spike.
+
+Sign convention: positive force pushes towards gear 2 (positive x).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol
+
+from tcu.config import StrategyConfig
+from tcu.control.fuzzy import DELTA_KI_RULES, DELTA_KP_RULES, fired_rules, quantise
+from tcu.control.pi import PiController
+
+MM_PER_M = 1000.0
+
+
+class ForceStrategy(Protocol):
+    """Computes the shift force that moves the sleeve to a target position."""
+
+    def reset(self, position_m: float, velocity_m_s: float, target_m: float = 0.0) -> None:
+        """Start a new stroke from the measured state towards ``target_m``."""
+
+    def update(self, target_m: float, position_m: float, velocity_m_s: float, dt_s: float) -> float:
+        """Force in N (positive towards gear 2) for this step."""
+
+
+def _clamp(value: float, limit: float) -> float:
+    if value > limit:
+        return limit
+    if value < -limit:
+        return -limit
+    return value
+
+
+class ConstantForce:
+    """Open loop: ±force_n towards the target until within ``deadband_m`` (Table 9: 250 N)."""
+
+    def __init__(self, force_n: float, deadband_m: float, force_limit_n: float) -> None:
+        self.force_n = min(force_n, force_limit_n)
+        self.deadband_m = deadband_m
+
+    def reset(self, position_m: float, velocity_m_s: float, target_m: float = 0.0) -> None:
+        """Stateless: nothing to seed."""
+
+    def update(self, target_m: float, position_m: float, velocity_m_s: float, dt_s: float) -> float:
+        error_m = target_m - position_m
+        if not abs(error_m) > self.deadband_m:  # also catches NaN
+            return 0.0
+        return self.force_n if error_m > 0.0 else -self.force_n
+
+
+class PiPositionForce:
+    """F = Kp·e + Ki·∫e dt with e in mm (Table 9: Kp 120 N/mm, Ki 0.029 N/(mm·s))."""
+
+    def __init__(self, kp_n_per_mm: float, ki_n_per_mm_s: float, force_limit_n: float) -> None:
+        self.pi = PiController(kp_n_per_mm, ki_n_per_mm_s, force_limit_n)
+
+    def reset(self, position_m: float, velocity_m_s: float, target_m: float = 0.0) -> None:
+        self.pi.reset()
+
+    def update(self, target_m: float, position_m: float, velocity_m_s: float, dt_s: float) -> float:
+        return self.pi.update((target_m - position_m) * MM_PER_M, dt_s)
+
+
+class DualPiForce:
+    """Outer PI: position error (mm) -> velocity target (m/s, clamped); inner PI: velocity
+    error (m/s) -> force (N). Table 9: outer Kp 0.066, Ki 0.001; inner Kp 2000, Ki 0.1."""
+
+    def __init__(
+        self,
+        outer_kp: float,
+        outer_ki: float,
+        inner_kp: float,
+        inner_ki: float,
+        velocity_limit_m_s: float,
+        force_limit_n: float,
+    ) -> None:
+        self.outer = PiController(outer_kp, outer_ki, velocity_limit_m_s)
+        self.inner = PiController(inner_kp, inner_ki, force_limit_n)
+        self.velocity_target_m_s = 0.0
+
+    def reset(self, position_m: float, velocity_m_s: float, target_m: float = 0.0) -> None:
+        self.outer.reset()
+        self.inner.reset()
+        self.velocity_target_m_s = 0.0
+
+    def update(self, target_m: float, position_m: float, velocity_m_s: float, dt_s: float) -> float:
+        error_mm = (target_m - position_m) * MM_PER_M
+        self.velocity_target_m_s = self.outer.update(error_mm, dt_s)
+        return self.inner.update(self.velocity_target_m_s - velocity_m_s, dt_s)
+
+
+class FuzzyDualPiForce(DualPiForce):
+    """Dual-loop PI whose outer gains are Kp0 + ΔKp and Ki0 + ΔKi from tables 7 and 8.
+
+    e (mm) and de/dt (mm/s) are taken in the direction of travel of the stroke (multiplied by
+    +1 when moving towards +x, -1 towards -x) so that an upshift and a downshift see the same
+    rules; for a stroke towards gear 2 this is exactly the paper's e = target - x. Gains are
+    kept non-negative.
+    """
+
+    def __init__(
+        self,
+        outer_kp0: float,
+        outer_ki0: float,
+        inner_kp: float,
+        inner_ki: float,
+        velocity_limit_m_s: float,
+        force_limit_n: float,
+        ke_per_mm: float,
+        kec_per_mm_s: float,
+        kup: float,
+        kui: float,
+    ) -> None:
+        super().__init__(
+            outer_kp0, outer_ki0, inner_kp, inner_ki, velocity_limit_m_s, force_limit_n
+        )
+        self.kp0 = outer_kp0
+        self.ki0 = outer_ki0
+        self.ke = ke_per_mm
+        self.kec = kec_per_mm_s
+        self.kup = kup
+        self.kui = kui
+        self.direction = 1.0
+        self.delta_kp = 0.0
+        self.delta_ki = 0.0
+
+    def reset(self, position_m: float, velocity_m_s: float, target_m: float = 0.0) -> None:
+        super().reset(position_m, velocity_m_s, target_m)
+        self.direction = -1.0 if target_m - position_m < 0.0 else 1.0
+        self.delta_kp = 0.0
+        self.delta_ki = 0.0
+
+    def update(self, target_m: float, position_m: float, velocity_m_s: float, dt_s: float) -> float:
+        e_mm = self.direction * (target_m - position_m) * MM_PER_M
+        de_mm_s = -self.direction * velocity_m_s * MM_PER_M
+        numerator_kp = numerator_ki = denominator = 0.0
+        for i, j, strength in fired_rules(quantise(e_mm, self.ke), quantise(de_mm_s, self.kec)):
+            numerator_kp += strength * float(DELTA_KP_RULES[i][j])
+            numerator_ki += strength * float(DELTA_KI_RULES[i][j])
+            denominator += strength
+        if denominator > 0.0:
+            self.delta_kp = self.kup * numerator_kp / denominator
+            self.delta_ki = self.kui * numerator_ki / denominator
+        self.outer.kp = max(0.0, self.kp0 + self.delta_kp)
+        self.outer.ki = max(0.0, self.ki0 + self.delta_ki)
+        return super().update(target_m, position_m, velocity_m_s, dt_s)
+
+
+StrategyFactory = Callable[[StrategyConfig, float], ForceStrategy]
+
+
+def _make_constant(config: StrategyConfig, force_limit_n: float) -> ForceStrategy:
+    c = config.constant
+    return ConstantForce(c.force_n, c.deadband_m, force_limit_n)
+
+
+def _make_pi_position(config: StrategyConfig, force_limit_n: float) -> ForceStrategy:
+    c = config.pi_position
+    return PiPositionForce(c.kp_n_per_mm, c.ki_n_per_mm_s, force_limit_n)
+
+
+def _make_dual_pi(config: StrategyConfig, force_limit_n: float) -> ForceStrategy:
+    c = config.dual_pi
+    return DualPiForce(
+        c.outer_kp_m_s_per_mm,
+        c.outer_ki_m_s_per_mm_s,
+        c.inner_kp_n_per_m_s,
+        c.inner_ki_n_per_m,
+        c.velocity_limit_m_s,
+        force_limit_n,
+    )
+
+
+def _make_fuzzy_dual_pi(config: StrategyConfig, force_limit_n: float) -> ForceStrategy:
+    c = config.fuzzy_dual_pi
+    return FuzzyDualPiForce(
+        c.outer_kp0_m_s_per_mm,
+        c.outer_ki0_m_s_per_mm_s,
+        c.inner_kp_n_per_m_s,
+        c.inner_ki_n_per_m,
+        c.velocity_limit_m_s,
+        force_limit_n,
+        c.ke_per_mm,
+        c.kec_per_mm_s,
+        c.kup_m_s_per_mm,
+        c.kui_m_s_per_mm_s,
+    )
+
+
+STRATEGIES: dict[str, StrategyFactory] = {
+    "constant": _make_constant,
+    "pi-position": _make_pi_position,
+    "dual-pi": _make_dual_pi,
+    "fuzzy-dual-pi": _make_fuzzy_dual_pi,
+}
+
+
+def make_strategy(name: str, config: StrategyConfig, force_limit_n: float) -> ForceStrategy:
+    """Build the strategy registered under ``name`` (KeyError-free: raises ValueError)."""
+    try:
+        factory = STRATEGIES[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown force strategy {name!r}; allowed: {', '.join(STRATEGIES)}"
+        ) from None
+    return factory(config, force_limit_n)

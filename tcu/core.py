@@ -1,0 +1,287 @@
+"""The TCU core: one pure cycle from decoded inputs to commands.
+
+``TcuCore(config).step(inputs, dt_s) -> TcuOutputs`` is called at the actuator rate (1 ms) by
+the service's scheduler. Inside one cycle, in this order:
+
+1. sanitise the inputs: a group (actuator, inverter, speed, vehicle) is usable only if its
+   valid flag is set and its values are finite and in range; bad values never raise;
+2. the shift sequencer (events -> reactions table) decides the phase;
+3. controllers for that phase: the EM torque ramps (reduction, restoration, in gear), the
+   speed-synchronisation PI (or a SPEED-mode request), the shift-force strategy (engagement
+   with ``strategy.engage``, disengagement and the safe move to neutral with
+   ``strategy.disengage``); strategies are re-seeded from the measured state on every phase
+   entry (bumpless start);
+4. the independent output guard clips what breaks a limit or the phase's rules;
+5. outputs.
+
+The core has no rate logic: slower CAN messages simply sample its latest outputs.
+"""
+
+from __future__ import annotations
+
+import math
+
+from tcu.config import TcuConfig
+from tcu.control.speed_sync import SpeedSyncController
+from tcu.control.strategies import ForceStrategy, make_strategy
+from tcu.safety.guard import OutputGuard
+from tcu.sequencer.sequencer import Sequencer, Validity, gear_from_position
+from tcu.types import (
+    ActuatorState,
+    FaultCode,
+    Gear,
+    InverterState,
+    MotorMode,
+    ShiftPhase,
+    ShiftRequest,
+    TcuInputs,
+    TcuOutputs,
+)
+
+P = ShiftPhase
+
+_ACTUATOR_STATES = frozenset(int(s) for s in ActuatorState)
+_INVERTER_STATES = frozenset(int(s) for s in InverterState)
+_REQUESTS = {int(r): r for r in ShiftRequest}
+_TORQUE_PHASES = frozenset({P.IN_GEAR, P.TORQUE_REDUCTION, P.TORQUE_RESTORE})
+_MAX_DT_S = 0.1
+
+
+def _finite(*values: float) -> bool:
+    try:
+        return all(math.isfinite(v) for v in values)
+    except TypeError:
+        return False
+
+
+class TcuCore:
+    """Sequencer + force strategies + speed-sync PI + torque ramps + output guard."""
+
+    def __init__(self, config: TcuConfig | None = None) -> None:
+        self.config = config if config is not None else TcuConfig()
+        cfg = self.config
+        self.sequencer = Sequencer(cfg)
+        self.guard = OutputGuard(cfg)
+        force_limit_n = cfg.limits.shift_force_max_n
+        self.engage_strategy: ForceStrategy = make_strategy(
+            cfg.strategy.engage, cfg.strategy, force_limit_n
+        )
+        self.disengage_strategy: ForceStrategy = make_strategy(
+            cfg.strategy.disengage, cfg.strategy, force_limit_n
+        )
+        self.speed_sync = SpeedSyncController(cfg.speed_sync)
+        self.speed_sync_torque_mode = cfg.speed_sync.mode == "torque"
+        self.ratios = {Gear.GEAR_1: cfg.geometry.gear1_ratio, Gear.GEAR_2: cfg.geometry.gear2_ratio}
+        self.engaged_position_m = cfg.geometry.sleeve_engaged_position_m
+        self.torque_max_nm = cfg.limits.motor_torque_max_nm
+        self.ramp_rate_nm_s = cfg.sequencer.torque_ramp_rate_nm_s
+        self.position_limit_m = 10.0 * cfg.geometry.travel_max_m  # beyond: a decoding error
+        self.motor_speed_limit_rad_s = 2.0 * cfg.limits.motor_speed_max_rad_s
+        self.torque_command_nm = 0.0
+        self.last_vcu_request = ShiftRequest.NONE
+        self.seen_entries = -1
+        self.internal_error_count = 0
+        self.last_valid = Validity(False, False, False, False)
+
+    # ----------------------------------------------------------------- requests
+    def request_shift(self, gear: ShiftRequest | Gear | int) -> None:
+        """Manual request (e.g. a TESTER_ShiftRequest frame): 1 = gear 1, 2 = gear 2.
+
+        Overrides the VCU until the VCU's request changes. Other values are ignored.
+        """
+        request = _REQUESTS.get(int(gear)) if isinstance(gear, int) else None
+        if request is not None and request is not ShiftRequest.NONE:
+            self.sequencer.request(request)
+
+    def clear_faults(self) -> None:
+        """Clear the latched fault code (FAULT_LATCHED restarts from INIT)."""
+        self.sequencer.clear_faults()
+
+    @property
+    def phase(self) -> ShiftPhase:
+        return self.sequencer.phase
+
+    # ----------------------------------------------------------------- the cycle
+    def validity(self, inputs: TcuInputs) -> Validity:
+        """Which input groups are usable: flag set, values finite and in a sane range."""
+        try:
+            actuator = (
+                inputs.actuator_valid is True
+                and _finite(
+                    inputs.sleeve_position_m,
+                    inputs.sleeve_velocity_m_s,
+                    inputs.shift_force_actual_n,
+                )
+                and abs(inputs.sleeve_position_m) <= self.position_limit_m
+                and int(inputs.actuator_state) in _ACTUATOR_STATES
+            )
+            inverter = (
+                inputs.inverter_valid is True
+                and _finite(inputs.motor_speed_rad_s, inputs.motor_torque_nm)
+                and abs(inputs.motor_speed_rad_s) <= self.motor_speed_limit_rad_s
+                and int(inputs.inverter_state) in _INVERTER_STATES
+            )
+            speed = (
+                inputs.speed_valid is True
+                and _finite(inputs.output_shaft_speed_rad_s)
+                and abs(inputs.output_shaft_speed_rad_s) <= self.motor_speed_limit_rad_s
+            )
+            vehicle = (
+                inputs.vehicle_valid is True
+                and _finite(inputs.driver_torque_demand_nm)
+                and int(inputs.shift_request) in _REQUESTS
+            )
+        except (TypeError, ValueError, OverflowError):
+            return Validity(False, False, False, False)
+        return Validity(actuator, inverter, speed, vehicle)
+
+    def step(self, inputs: TcuInputs, dt_s: float) -> TcuOutputs:
+        """One cycle; never raises. dt_s in s (non-finite or ≤ 0: the nominal dt is used)."""
+        try:
+            return self._step(inputs, dt_s)
+        except Exception:  # a last line of defence: the loop must never die
+            self.internal_error_count += 1
+            return self._safe_outputs()
+
+    def _step(self, inputs: TcuInputs, dt_s: float) -> TcuOutputs:
+        if not (isinstance(dt_s, float | int) and math.isfinite(dt_s) and dt_s > 0.0):
+            dt_s = self.config.sequencer.nominal_dt_s
+        elif dt_s > _MAX_DT_S:
+            dt_s = _MAX_DT_S
+        valid = self.validity(inputs)
+        self.last_valid = valid
+        seq = self.sequencer
+
+        if valid.vehicle:
+            vcu_request = _REQUESTS[int(inputs.shift_request)]
+            if vcu_request is not self.last_vcu_request:
+                self.last_vcu_request = vcu_request
+                if vcu_request is not ShiftRequest.NONE:
+                    seq.request(vcu_request)
+            demand_nm = inputs.driver_torque_demand_nm
+            torque_goal_nm = max(-self.torque_max_nm, min(self.torque_max_nm, demand_nm))
+        else:
+            torque_goal_nm = 0.0
+
+        phase = seq.step(inputs, valid, self.torque_command_nm, torque_goal_nm, dt_s)
+        if seq.phase_entries != self.seen_entries:
+            self.seen_entries = seq.phase_entries
+            self._on_phase_entry(phase, inputs, valid)
+
+        position_m = inputs.sleeve_position_m
+        velocity_m_s = inputs.sleeve_velocity_m_s
+        enable = phase is not P.INIT and phase is not P.FAULT_LATCHED
+        force_n = 0.0
+        mode = MotorMode.OFF
+        speed_request_rad_s = 0.0
+
+        # --- shift force
+        if valid.actuator:
+            if phase is P.ENGAGE or phase is P.TORQUE_RESTORE:
+                # keep pushing to full depth while torque comes back (already engaged)
+                target_m = self._engaged_target_m(seq.target_gear)
+                force_n = self.engage_strategy.update(target_m, position_m, velocity_m_s, dt_s)
+            elif phase is P.DISENGAGE or (phase is P.SAFE_NEUTRAL and not seq.neutral_confirmed):
+                force_n = self.disengage_strategy.update(0.0, position_m, velocity_m_s, dt_s)
+
+        # --- EM torque
+        if phase in _TORQUE_PHASES:
+            goal_nm = 0.0 if phase is P.TORQUE_REDUCTION else torque_goal_nm
+            self.torque_command_nm = self._ramp(self.torque_command_nm, goal_nm, dt_s)
+            mode = MotorMode.TORQUE
+        elif phase is P.SPEED_SYNC and valid.inverter and valid.speed:
+            ratio = self.ratios.get(seq.target_gear)
+            if ratio is not None:
+                if self.speed_sync_torque_mode:
+                    dw = inputs.motor_speed_rad_s / ratio - inputs.output_shaft_speed_rad_s
+                    self.torque_command_nm = self.speed_sync.update(dw, dt_s)
+                    mode = MotorMode.TORQUE
+                else:
+                    self.torque_command_nm = 0.0
+                    speed_request_rad_s = inputs.output_shaft_speed_rad_s * ratio
+                    mode = MotorMode.SPEED
+        else:
+            self.torque_command_nm = 0.0
+        if mode is MotorMode.OFF:
+            self.torque_command_nm = 0.0
+
+        guarded = self.guard.check(
+            phase,
+            position_m,
+            valid.actuator,
+            inputs.motor_speed_rad_s,
+            inputs.output_shaft_speed_rad_s,
+            valid.inverter and valid.speed,
+            enable,
+            force_n,
+            mode,
+            self.torque_command_nm,
+            speed_request_rad_s,
+        )
+        if guarded.limited:
+            seq.show_transient(FaultCode.GUARD_LIMITED)
+            # keep the ramp state equal to what is actually commanded
+            self.torque_command_nm = guarded.motor_torque_request_nm
+
+        if valid.actuator:
+            g = self.config.geometry
+            current_gear = gear_from_position(position_m, g.engaged_threshold_m, g.neutral_window_m)
+        else:
+            current_gear = Gear.UNKNOWN
+        return TcuOutputs(
+            shift_actuator_enable=guarded.shift_actuator_enable,
+            shift_force_request_n=guarded.shift_force_request_n,
+            motor_mode=guarded.motor_mode,
+            motor_torque_request_nm=guarded.motor_torque_request_nm,
+            motor_speed_request_rad_s=guarded.motor_speed_request_rad_s,
+            phase=phase,
+            current_gear=current_gear,
+            target_gear=seq.target_gear,
+            fault_code=seq.fault_code,
+            shift_count=seq.shift_count,
+        )
+
+    # ----------------------------------------------------------------- helpers
+    def _on_phase_entry(self, phase: ShiftPhase, inputs: TcuInputs, valid: Validity) -> None:
+        """Bumpless start of the controllers of the phase just entered."""
+        position_m = inputs.sleeve_position_m if valid.actuator else 0.0
+        velocity_m_s = inputs.sleeve_velocity_m_s if valid.actuator else 0.0
+        if phase is P.ENGAGE:
+            target_m = self._engaged_target_m(self.sequencer.target_gear)
+            self.engage_strategy.reset(position_m, velocity_m_s, target_m)
+        elif phase is P.DISENGAGE or phase is P.SAFE_NEUTRAL:
+            self.disengage_strategy.reset(position_m, velocity_m_s, 0.0)
+        elif phase is P.SPEED_SYNC:
+            self.speed_sync.reset()
+        if phase is P.TORQUE_RESTORE or phase is P.SPEED_SYNC:
+            self.torque_command_nm = 0.0  # EM torque is zero when these phases begin
+
+    def _engaged_target_m(self, gear: Gear) -> float:
+        if gear is Gear.GEAR_2:
+            return self.engaged_position_m
+        if gear is Gear.GEAR_1:
+            return -self.engaged_position_m
+        return 0.0
+
+    def _ramp(self, value_nm: float, goal_nm: float, dt_s: float) -> float:
+        step_nm = self.ramp_rate_nm_s * dt_s
+        if goal_nm > value_nm + step_nm:
+            return value_nm + step_nm
+        if goal_nm < value_nm - step_nm:
+            return value_nm - step_nm
+        return goal_nm
+
+    def _safe_outputs(self) -> TcuOutputs:
+        self.torque_command_nm = 0.0
+        return TcuOutputs(
+            shift_actuator_enable=False,
+            shift_force_request_n=0.0,
+            motor_mode=MotorMode.OFF,
+            motor_torque_request_nm=0.0,
+            motor_speed_request_rad_s=0.0,
+            phase=self.sequencer.phase,
+            current_gear=Gear.UNKNOWN,
+            target_gear=self.sequencer.target_gear,
+            fault_code=self.sequencer.fault_code,
+            shift_count=self.sequencer.shift_count,
+        )

@@ -1,0 +1,6 @@
+"""Shift sequencer: phases, events, the events -> reactions table and the state machine."""
+
+from tcu.sequencer.sequencer import Sequencer, Validity
+from tcu.sequencer.table import REACTIONS, Action, Event, Reaction, reaction_for
+
+__all__ = ["REACTIONS", "Action", "Event", "Reaction", "Sequencer", "Validity", "reaction_for"]

@@ -1,0 +1,370 @@
+"""The shift sequencer state machine: detects events, looks them up in the table, reacts.
+
+Pure: no I/O, time only through ``dt_s``. Called once per TCU cycle by :class:`tcu.core.TcuCore`
+before the controllers, so the commands of a cycle always belong to the phase it ends in.
+
+Per cycle: all events are detected from the state at the start of the cycle, in the priority
+order of :class:`Event`; they are applied in that order until one changes (or re-enters) the
+phase. Reactions that stay in the phase (latching a fault code, say) let lower-priority events
+through, so a shift request still gets its answer (rejected) while an input is invalid.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from tcu.config import TcuConfig
+from tcu.sequencer.table import Action, Event, Reaction, reaction_for
+from tcu.types import (
+    ActuatorState,
+    FaultCode,
+    Gear,
+    InverterState,
+    ShiftPhase,
+    ShiftRequest,
+    TcuInputs,
+)
+
+P = ShiftPhase
+
+TRANSIENT_CODES = frozenset({FaultCode.GUARD_LIMITED, FaultCode.SHIFT_REJECTED})
+
+
+@dataclass(frozen=True, slots=True)
+class Validity:
+    """Input groups the core found usable this cycle (flag set and values finite, in range)."""
+
+    actuator: bool
+    inverter: bool
+    speed: bool
+    vehicle: bool
+
+
+def gear_from_position(position_m: float, engaged_threshold_m: float, neutral_m: float) -> Gear:
+    """Gear seen from the sleeve position (x < 0 towards gear 1)."""
+    if position_m <= -engaged_threshold_m:
+        return Gear.GEAR_1
+    if position_m >= engaged_threshold_m:
+        return Gear.GEAR_2
+    if -neutral_m <= position_m <= neutral_m:
+        return Gear.NEUTRAL
+    return Gear.UNKNOWN
+
+
+class Sequencer:
+    """Shift phases of paper Section 3.2 with the fault paths of :mod:`tcu.sequencer.table`.
+
+    Inputs per cycle: the (sanitised) inputs, their validity, the EM torque command of the
+    previous cycle and the torque it is ramping towards (N·m), and dt (s).
+    """
+
+    def __init__(self, config: TcuConfig) -> None:
+        self.config = config
+        g = config.geometry
+        s = config.sequencer
+        self.ratios: dict[Gear, float] = {Gear.GEAR_1: g.gear1_ratio, Gear.GEAR_2: g.gear2_ratio}
+        self.budgets_s: dict[ShiftPhase, float] = {
+            P.TORQUE_REDUCTION: s.torque_reduction_budget_s,
+            P.DISENGAGE: s.disengage_budget_s,
+            P.SPEED_SYNC: s.speed_sync_budget_s,
+            P.ENGAGE: s.engage_budget_s,
+            P.TORQUE_RESTORE: s.torque_restore_budget_s,
+            P.SAFE_NEUTRAL: s.safe_neutral_budget_s,
+        }
+        self.phase = P.INIT
+        self.phase_time_s = 0.0
+        self.phase_entries = 0  # increments on every entry, including re-entry of a phase
+        self.engaged_gear = Gear.UNKNOWN
+        self.old_gear = Gear.UNKNOWN
+        self.target_gear = Gear.NEUTRAL
+        self.retries_left = 0
+        self.aborting = False
+        self.neutral_confirmed = False
+        self.latched_fault = FaultCode.NONE
+        self.transient_fault = FaultCode.NONE
+        self.transient_left_s = 0.0
+        self.shift_count = 0
+        self.pending_request = ShiftRequest.NONE
+        self.sync_hold_s = 0.0
+        self.implausible_s = 0.0
+        self.last_events: list[Event] = []
+        self._position_m = 0.0
+
+    # ----------------------------------------------------------------- external requests
+    def request(self, gear: ShiftRequest) -> None:
+        """Queue a gear request (VCU edge or tester); answered in the next cycle."""
+        self.pending_request = gear
+
+    def clear_faults(self) -> None:
+        """Clear the latched fault code; FAULT_LATCHED restarts from INIT."""
+        self.latched_fault = FaultCode.NONE
+        if self.phase is P.FAULT_LATCHED:
+            self._enter(P.INIT)
+
+    def show_transient(self, code: FaultCode) -> None:
+        """Show a non-latching code for the configured hold time."""
+        self.transient_fault = code
+        self.transient_left_s = self.config.sequencer.transient_fault_hold_s
+
+    @property
+    def fault_code(self) -> FaultCode:
+        """Latched code if any, else a transient one still on hold, else NONE."""
+        if self.latched_fault is not FaultCode.NONE:
+            return self.latched_fault
+        if self.transient_left_s > 0.0:
+            return self.transient_fault
+        return FaultCode.NONE
+
+    def phase_budget_s(self, phase: ShiftPhase) -> float | None:
+        """Time budget of a phase in s (None: the phase may last indefinitely)."""
+        return self.budgets_s.get(phase)
+
+    # ----------------------------------------------------------------- the cycle
+    def step(
+        self,
+        inputs: TcuInputs,
+        valid: Validity,
+        torque_command_nm: float,
+        torque_goal_nm: float,
+        dt_s: float,
+    ) -> ShiftPhase:
+        """Advance one cycle; returns the phase the cycle ends in."""
+        self.phase_time_s += dt_s
+        self._position_m = inputs.sleeve_position_m
+        if self.transient_left_s > 0.0:
+            self.transient_left_s -= dt_s
+        events = self.detect(inputs, valid, torque_command_nm, torque_goal_nm, dt_s)
+        self.last_events = [event for event, _ in events]
+        for event, event_fault in events:
+            if self.apply(event, event_fault):
+                break
+        return self.phase
+
+    def detect(
+        self,
+        inputs: TcuInputs,
+        valid: Validity,
+        torque_command_nm: float,
+        torque_goal_nm: float,
+        dt_s: float,
+    ) -> list[tuple[Event, FaultCode]]:
+        """Events of this cycle in priority order, each with its own fault code."""
+        cfg = self.config
+        g = cfg.geometry
+        phase = self.phase
+        events: list[tuple[Event, FaultCode]] = []
+        none = FaultCode.NONE
+
+        actuator_faulted = valid.actuator and inputs.actuator_state == ActuatorState.FAULT
+        inverter_faulted = valid.inverter and inputs.inverter_state == InverterState.FAULT
+        if actuator_faulted:
+            events.append((Event.ACTUATOR_FAULT, FaultCode.ACTUATOR_REPORTED_FAULT))
+        if inverter_faulted:
+            events.append((Event.INVERTER_FAULT, FaultCode.INVERTER_REPORTED_FAULT))
+        if not valid.actuator:
+            events.append((Event.INPUT_INVALID, FaultCode.ACTUATOR_RX_INVALID))
+        elif not valid.inverter:
+            events.append((Event.INPUT_INVALID, FaultCode.INVERTER_RX_INVALID))
+        elif not valid.speed:
+            events.append((Event.INPUT_INVALID, FaultCode.SPEED_RX_INVALID))
+        if not valid.vehicle:
+            events.append((Event.VEHICLE_INVALID, FaultCode.VEHICLE_RX_INVALID))
+
+        implausible = self._implausibility(inputs, valid)
+        if implausible is not none:
+            self.implausible_s += dt_s
+            if self.implausible_s >= cfg.sequencer.plausibility_debounce_s:
+                events.append((Event.PLAUSIBILITY_FAILED, implausible))
+        else:
+            self.implausible_s = 0.0
+
+        budget = self.budgets_s.get(phase)
+        budget_running = not (phase is P.SAFE_NEUTRAL and self.neutral_confirmed)
+        if budget is not None and budget_running and self.phase_time_s >= budget:
+            events.append((Event.PHASE_TIMEOUT, none))
+
+        all_valid = valid.actuator and valid.inverter and valid.speed and valid.vehicle
+        position_m = inputs.sleeve_position_m
+        if phase is P.INIT:
+            if all_valid:
+                measured = gear_from_position(position_m, g.engaged_threshold_m, g.neutral_window_m)
+                if measured in (Gear.GEAR_1, Gear.GEAR_2):
+                    events.append((Event.STARTUP_IN_GEAR, none))
+                else:
+                    events.append((Event.STARTUP_NOT_IN_GEAR, none))
+        elif phase is P.TORQUE_REDUCTION:
+            reported_ok = (
+                valid.inverter
+                and abs(inputs.motor_torque_nm) <= cfg.sequencer.torque_zero_tolerance_nm
+            )
+            if torque_command_nm == 0.0 and reported_ok:
+                events.append((Event.TORQUE_ZERO_REACHED, none))
+        elif phase is P.DISENGAGE or (phase is P.SAFE_NEUTRAL and not self.neutral_confirmed):
+            if valid.actuator and abs(position_m) <= g.neutral_window_m:
+                events.append((Event.NEUTRAL_REACHED, none))
+        elif phase is P.SPEED_SYNC:
+            dw = self.speed_difference_rad_s(inputs, valid, self.target_gear)
+            if abs(dw) < cfg.speed_sync.threshold_rad_s:  # NaN (unknown) never syncs
+                self.sync_hold_s += dt_s
+            else:
+                self.sync_hold_s = 0.0
+            if (
+                self.sync_hold_s >= cfg.speed_sync.hold_s
+                and abs(dw) < cfg.speed_sync.threshold_rad_s
+            ):
+                events.append((Event.SPEED_SYNCED, none))
+        elif phase is P.ENGAGE:
+            if valid.actuator and self._engaged_in(position_m, self.target_gear):
+                events.append((Event.ENGAGED, none))
+        elif phase is P.TORQUE_RESTORE and torque_command_nm == torque_goal_nm:
+            events.append((Event.TORQUE_RESTORED, none))
+
+        request = self.pending_request
+        if request is not ShiftRequest.NONE:
+            requested = Gear(int(request))
+            already = (phase is P.IN_GEAR and requested is self.engaged_gear) or (
+                phase in _SHIFTING and requested is self.target_gear
+            )
+            if already:
+                self.pending_request = ShiftRequest.NONE
+            else:
+                acceptable = (
+                    all_valid
+                    and not actuator_faulted
+                    and not inverter_faulted
+                    and (phase is not P.SAFE_NEUTRAL or self.neutral_confirmed)
+                )
+                events.append(
+                    (Event.SHIFT_REQUESTED if acceptable else Event.SHIFT_REQUEST_INVALID, none)
+                )
+        return events
+
+    def apply(self, event: Event, event_fault: FaultCode) -> bool:
+        """React to one event via the table; True if the phase changed or was re-entered."""
+        reaction = reaction_for(self.phase, event)
+        if reaction.fault is not None:
+            self._latch(reaction.fault)
+        elif reaction.fault_from_event and event_fault is not FaultCode.NONE:
+            self._latch(event_fault)
+        next_phase = self._do_action(reaction)
+        if event in (Event.SHIFT_REQUESTED, Event.SHIFT_REQUEST_INVALID):
+            self.pending_request = ShiftRequest.NONE
+        if next_phase is None:
+            return False
+        self._enter(next_phase)
+        return True
+
+    # ----------------------------------------------------------------- helpers
+    def speed_difference_rad_s(self, inputs: TcuInputs, valid: Validity, gear: Gear) -> float:
+        """dw = motor/i_gear - output shaft (rad/s); NaN if unknown."""
+        ratio = self.ratios.get(gear)
+        if ratio is None or not (valid.inverter and valid.speed):
+            return math.nan
+        return inputs.motor_speed_rad_s / ratio - inputs.output_shaft_speed_rad_s
+
+    def _engaged_in(self, position_m: float, gear: Gear) -> bool:
+        threshold = self.config.geometry.engaged_threshold_m
+        if gear is Gear.GEAR_2:
+            return position_m >= threshold
+        if gear is Gear.GEAR_1:
+            return position_m <= -threshold
+        return False
+
+    def _implausibility(self, inputs: TcuInputs, valid: Validity) -> FaultCode:
+        phase = self.phase
+        if phase is P.FAULT_LATCHED or not valid.actuator:
+            return FaultCode.NONE
+        g = self.config.geometry
+        if abs(inputs.sleeve_position_m) > g.travel_max_m:
+            return FaultCode.POSITION_IMPLAUSIBLE
+        if phase in _IN_GEAR_PHASES:
+            measured = gear_from_position(
+                inputs.sleeve_position_m, g.engaged_threshold_m, g.neutral_window_m
+            )
+            if measured is not self.engaged_gear:
+                return FaultCode.POSITION_IMPLAUSIBLE
+            dw = self.speed_difference_rad_s(inputs, valid, self.engaged_gear)
+            if abs(dw) > self.config.sequencer.speed_plausibility_tolerance_rad_s:
+                return FaultCode.SPEED_IMPLAUSIBLE
+        return FaultCode.NONE
+
+    def _latch(self, code: FaultCode) -> None:
+        if code in TRANSIENT_CODES:
+            self.show_transient(code)
+        else:
+            self.latched_fault = code
+
+    def _do_action(self, reaction: Reaction) -> ShiftPhase | None:
+        """Side effects of the reaction's action; returns the phase to enter (None = stay)."""
+        action = reaction.action
+        next_phase = reaction.next_phase
+        if action is Action.NONE:
+            return next_phase
+        if action is Action.ENTER_GEAR:
+            # only reached from INIT with valid inputs (detect() checked the position)
+            self.enter_gear_from_position(self._position_m)
+            return next_phase
+        if action is Action.BEGIN_SHIFT or action is Action.BEGIN_SHIFT_FROM_NEUTRAL:
+            self.old_gear = self.engaged_gear if action is Action.BEGIN_SHIFT else Gear.NEUTRAL
+            self.target_gear = Gear(int(self.pending_request))
+            self.retries_left = self.config.sequencer.engage_retries
+            self.aborting = False
+            return next_phase
+        if action is Action.REJECT:
+            self.show_transient(FaultCode.SHIFT_REJECTED)
+            return next_phase
+        if action is Action.RETRY_ENGAGE:
+            if self.retries_left > 0:
+                self.retries_left -= 1
+                return next_phase
+            action = Action.ABORT_TO_OLD_GEAR
+        if action is Action.ABORT_TO_OLD_GEAR:
+            if not self.aborting and self.old_gear in (Gear.GEAR_1, Gear.GEAR_2):
+                self.aborting = True
+                self.target_gear = self.old_gear
+                return next_phase
+            return P.SAFE_NEUTRAL
+        if action is Action.MARK_ENGAGED:
+            self.engaged_gear = self.target_gear
+            return next_phase
+        if action is Action.COMPLETE_SHIFT:
+            if self.target_gear is not self.old_gear:
+                self.shift_count += 1
+            self.engaged_gear = self.target_gear
+            return next_phase
+        if action is Action.HOLD_NEUTRAL:
+            self.neutral_confirmed = True
+            self.engaged_gear = Gear.NEUTRAL
+            return next_phase
+        return next_phase  # pragma: no cover - every Action is handled above
+
+    def _enter(self, phase: ShiftPhase) -> None:
+        self.phase = phase
+        self.phase_time_s = 0.0
+        self.phase_entries += 1
+        self.sync_hold_s = 0.0
+        self.implausible_s = 0.0
+        if phase is P.INIT:
+            self.engaged_gear = Gear.UNKNOWN
+            self.target_gear = Gear.NEUTRAL
+        elif phase is P.SAFE_NEUTRAL or phase is P.FAULT_LATCHED:
+            self.neutral_confirmed = False
+            self.target_gear = Gear.NEUTRAL
+            self.engaged_gear = Gear.UNKNOWN
+        elif phase is P.DISENGAGE:
+            self.engaged_gear = Gear.UNKNOWN
+        elif phase is P.IN_GEAR:
+            self.target_gear = self.engaged_gear
+
+    def enter_gear_from_position(self, position_m: float) -> None:
+        """Start-up helper used by ENTER_GEAR: the engaged gear is the measured one."""
+        g = self.config.geometry
+        self.engaged_gear = gear_from_position(
+            position_m, g.engaged_threshold_m, g.neutral_window_m
+        )
+        self.target_gear = self.engaged_gear
+
+
+_SHIFTING = frozenset({P.TORQUE_REDUCTION, P.DISENGAGE, P.SPEED_SYNC, P.ENGAGE, P.TORQUE_RESTORE})
+_IN_GEAR_PHASES = frozenset({P.IN_GEAR, P.TORQUE_REDUCTION, P.TORQUE_RESTORE})

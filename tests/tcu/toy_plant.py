@@ -1,0 +1,114 @@
+"""A deliberately crude gearbox for closed-loop tests of the TCU core (not the project plant).
+
+Sleeve: mass with viscous damping, end stops at ±x_engaged, locked while torque flows through
+an engaged gear, blocked at ±1 mm when engaging against a speed difference above 6 rad/s
+(rad/s at the output shaft). Motor: first-order torque response; in gear it is rigidly tied to
+the output shaft, in neutral it spins on its own inertia. Vehicle: a large inertia at the
+output shaft. Faults can be injected by setting the attributes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from tcu.types import ActuatorState, InverterState, MotorMode, ShiftRequest, TcuInputs, TcuOutputs
+
+
+@dataclass
+class ToyPlant:
+    gear1_ratio: float = 2.5
+    gear2_ratio: float = 1.3
+    x_engaged_m: float = 0.0085
+    sleeve_mass_kg: float = 2.5
+    sleeve_damping_n_s_m: float = 50.0
+    motor_inertia_kg_m2: float = 0.15
+    vehicle_inertia_kg_m2: float = 135.0
+    torque_tau_s: float = 0.005
+    block_dw_rad_s: float = 6.0
+    x_m: float = -0.0085
+    v_m_s: float = 0.0
+    motor_speed_rad_s: float = 125.0
+    output_speed_rad_s: float = 50.0
+    motor_torque_nm: float = 0.0
+    engaged: int = 1
+    time_s: float = 0.0
+    stuck: bool = False  # sleeve cannot move at all
+    block_always: bool = False  # engagement always blocked
+    driver_demand_nm: float = 80.0
+    shift_request: ShiftRequest = ShiftRequest.NONE
+
+    def ratio(self, gear: int) -> float:
+        return self.gear1_ratio if gear == 1 else self.gear2_ratio
+
+    def inputs(self) -> TcuInputs:
+        return TcuInputs(
+            time_s=self.time_s,
+            sleeve_position_m=self.x_m,
+            sleeve_velocity_m_s=self.v_m_s,
+            shift_force_actual_n=0.0,
+            actuator_state=ActuatorState.ACTIVE,
+            actuator_valid=True,
+            motor_speed_rad_s=self.motor_speed_rad_s,
+            motor_torque_nm=self.motor_torque_nm,
+            inverter_state=InverterState.TORQUE,
+            inverter_valid=True,
+            output_shaft_speed_rad_s=self.output_speed_rad_s,
+            speed_valid=True,
+            driver_torque_demand_nm=self.driver_demand_nm,
+            shift_request=self.shift_request,
+            vehicle_speed_m_s=self.output_speed_rad_s * 0.3,
+            vehicle_accel_m_s2=0.0,
+            vehicle_valid=True,
+        )
+
+    def step(self, out: TcuOutputs, dt_s: float) -> None:
+        self.time_s += dt_s
+        # motor torque
+        goal = out.motor_torque_request_nm if out.motor_mode is MotorMode.TORQUE else 0.0
+        if out.motor_mode is MotorMode.SPEED:
+            speed_error = out.motor_speed_request_rad_s - self.motor_speed_rad_s
+            goal = max(-100.0, min(100.0, 5.0 * speed_error))
+        self.motor_torque_nm += (goal - self.motor_torque_nm) * min(1.0, dt_s / self.torque_tau_s)
+        # sleeve
+        force = out.shift_force_request_n if out.shift_actuator_enable else 0.0
+        locked = self.stuck or (self.engaged and abs(self.motor_torque_nm) > 5.0)
+        if locked:
+            self.v_m_s = 0.0
+        else:
+            accel = (force - self.sleeve_damping_n_s_m * self.v_m_s) / self.sleeve_mass_kg
+            self.v_m_s += accel * dt_s
+            self.x_m += self.v_m_s * dt_s
+        if self.x_m >= self.x_engaged_m or self.x_m <= -self.x_engaged_m:
+            self.x_m = max(-self.x_engaged_m, min(self.x_engaged_m, self.x_m))
+            self.v_m_s = 0.0
+        if abs(self.x_m) < 0.006:
+            self.engaged = 0
+        for gear, sign in ((2, 1.0), (1, -1.0)):
+            along = self.x_m * sign
+            dw = self.motor_speed_rad_s / self.ratio(gear) - self.output_speed_rad_s
+            if 0.001 < along < 0.006 and (abs(dw) > self.block_dw_rad_s or self.block_always):
+                self.x_m = 0.001 * sign
+                self.v_m_s = 0.0
+            if along >= 0.006 and not self.engaged:
+                self.engaged = gear
+        # shafts
+        if self.engaged:
+            i = self.ratio(self.engaged)
+            j_total = self.vehicle_inertia_kg_m2 + self.motor_inertia_kg_m2 * i * i
+            self.output_speed_rad_s += self.motor_torque_nm * i / j_total * dt_s
+            self.motor_speed_rad_s = self.output_speed_rad_s * i
+        else:
+            self.motor_speed_rad_s += self.motor_torque_nm / self.motor_inertia_kg_m2 * dt_s
+
+
+def run(core: object, plant: ToyPlant, seconds: float, dt_s: float = 0.001) -> list[TcuOutputs]:
+    """Closed loop for ``seconds``; returns every cycle's outputs."""
+    from tcu.core import TcuCore
+
+    assert isinstance(core, TcuCore)
+    history: list[TcuOutputs] = []
+    for _ in range(round(seconds / dt_s)):
+        out = core.step(plant.inputs(), dt_s)
+        history.append(out)
+        plant.step(out, dt_s)
+    return history
