@@ -173,6 +173,8 @@ class RxSupervisor:
     def process(self, frame: can.Message, now_s: float) -> bool:
         """Take one received frame at time ``now_s``; True when it updated values.
 
+        A frame with a non-finite ``now_s`` is dropped (counted with the unknown frames).
+
         Never raises, whatever the frame holds.
         """
         try:
@@ -183,6 +185,9 @@ class RxSupervisor:
 
     def _process(self, frame: can.Message, now_s: float) -> bool:
         self._frames += 1
+        if not math.isfinite(now_s):  # a broken clock must not poison the timestamps
+            self._unknown_ids += 1
+            return False
         if self._start_s is None:
             self._start_s = now_s
         if frame.is_error_frame:
@@ -239,6 +244,8 @@ class RxSupervisor:
 
     def update(self, now_s: float) -> None:
         """Apply timeouts at time ``now_s``; call once per scheduler tick. Never raises."""
+        if not math.isfinite(now_s):
+            return
         if self._start_s is None:
             self._start_s = now_s
         start_s = self._start_s

@@ -23,6 +23,7 @@ SCHEDULE_TOLERANCE_S = 1e-9
 
 class _TxState:
     __slots__ = (
+        "counter",
         "cycle_s",
         "frames_sent",
         "next_slot",
@@ -40,6 +41,7 @@ class _TxState:
         self.values: dict[str, SignalValue] = {}
         self.frames_sent = 0
         self.skipped_slots = 0
+        self.counter = 0
 
 
 class CyclicTx:
@@ -48,7 +50,8 @@ class CyclicTx:
     ``tx_message_names`` must be cyclic messages of the contract (unknown or event messages
     raise :class:`~can_io.codec.ContractError` here). ``start_s`` is the time of slot 0 of
     every message; ``offsets_s`` optionally delays a message's slots (spreads bus load).
-    Signal values not set yet are the DBC initial values.
+    Signal values not set yet are the DBC initial values. Each CyclicTx keeps its own E2E
+    alive counter per message (the sender owns the sequence).
     """
 
     def __init__(
@@ -121,9 +124,12 @@ class CyclicTx:
                 state.skipped_slots += current_slot - state.next_slot
             state.next_slot = current_slot + 1
             try:
-                frame = self._codec.encode(state.spec.name, state.values, timestamp_s=now_s)
+                frame = self._codec.encode(
+                    state.spec.name, state.values, counter=state.counter, timestamp_s=now_s
+                )
             except Exception:  # values were validated by name in set_values; never stop the loop
                 continue
+            state.counter = (state.counter + 1) & 0x0F
             state.frames_sent += 1
             frames.append(frame)
         return frames
