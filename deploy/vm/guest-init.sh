@@ -38,8 +38,11 @@ mount -t tmpfs -o mode=1777 tmpfs /newroot/dev/shm
 mount -t tmpfs -o mode=1777 tmpfs /newroot/tmp || fail "cannot mount /tmp"
 mount -t tmpfs -o mode=755 tmpfs /newroot/run || fail "cannot mount /run"
 # The project may itself live under /tmp (a fresh clone): its mount point is made in the tmpfs.
+# cache=loose: the guest keeps what it read and wrote in its page cache (imports from .venv
+# take 5 s instead of 8 s); changes made on the host during a run may not be seen by the
+# guest, and the guest's writes reach the host at the latest when the share is unmounted.
 mkdir -p "/newroot$project_dir"
-mount -t 9p -o "$p9,cache=mmap" project "/newroot$project_dir" || fail "cannot mount the project $project_dir"
+mount -t 9p -o "$p9,cache=loose" project "/newroot$project_dir" || fail "cannot mount the project $project_dir"
 
 mkdir -p /newroot/tmp/.vcan-vm
 cp /results/cmd.sh /results/env.sh /newroot/tmp/.vcan-vm/ || fail "cannot copy the command script"
