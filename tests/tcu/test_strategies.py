@@ -1,0 +1,114 @@
+"""Force strategies, the PI building block and the speed-sync controller."""
+
+from __future__ import annotations
+
+import pytest
+
+from tcu.config import SpeedSyncConfig, StrategyConfig
+from tcu.control.pi import PiController
+from tcu.control.speed_sync import SpeedSyncController
+from tcu.control.strategies import (
+    STRATEGIES,
+    ConstantForce,
+    DualPiForce,
+    FuzzyDualPiForce,
+    make_strategy,
+)
+
+LIMIT_N = 300.0
+
+
+def test_registry_names() -> None:
+    assert set(STRATEGIES) == {"constant", "pi-position", "dual-pi", "fuzzy-dual-pi"}
+    for name in STRATEGIES:
+        strategy = make_strategy(name, StrategyConfig(), LIMIT_N)
+        strategy.reset(0.0, 0.0, 0.0085)
+        force = strategy.update(0.0085, 0.0, 0.0, 0.001)
+        assert 0.0 < force <= LIMIT_N  # pushes towards +x, within the limit
+
+
+def test_unknown_strategy_is_a_one_line_error() -> None:
+    with pytest.raises(ValueError, match="unknown force strategy 'bang-bang'; allowed: constant"):
+        make_strategy("bang-bang", StrategyConfig(), LIMIT_N)
+
+
+def test_constant_force_sign_and_deadband() -> None:
+    strategy = ConstantForce(250.0, 0.0002, LIMIT_N)
+    assert strategy.update(0.0085, 0.0, 0.0, 0.001) == 250.0
+    assert strategy.update(-0.0085, 0.0, 0.0, 0.001) == -250.0
+    assert strategy.update(0.0085, 0.0084, 0.0, 0.001) == 0.0
+    assert strategy.update(0.0085, float("nan"), 0.0, 0.001) == 0.0
+
+
+def test_pi_position_gain_units_are_newton_per_mm() -> None:
+    strategy = make_strategy("pi-position", StrategyConfig(), LIMIT_N)
+    strategy.reset(0.0084, 0.0, 0.0085)
+    # e = 0.1 mm: 120 N/mm · 0.1 mm + 0.029 · 0.1 mm · 1 ms
+    assert strategy.update(0.0085, 0.0084, 0.0, 0.001) == pytest.approx(12.0 + 0.029 * 1e-4)
+
+
+def test_dual_pi_first_step_hand_computed() -> None:
+    strategy = DualPiForce(0.066, 0.001, 2000.0, 0.1, 0.5, LIMIT_N)
+    strategy.reset(0.0084, 0.0, 0.0085)
+    velocity_target = 0.066 * 0.1 + 0.001 * 0.1 * 0.001  # m/s from e = 0.1 mm
+    expected = 2000.0 * (velocity_target - 0.01) + 0.1 * (velocity_target - 0.01) * 0.001
+    assert strategy.update(0.0085, 0.0084, 0.01, 0.001) == pytest.approx(expected)
+    assert strategy.velocity_target_m_s == pytest.approx(velocity_target)
+
+
+def test_fuzzy_dual_pi_schedules_outer_gains() -> None:
+    strategy = FuzzyDualPiForce(0.05, 0.001, 2000.0, 0.1, 0.5, LIMIT_N, 0.5, 0.02, 0.01, 0.002)
+    strategy.reset(0.0055, 0.0, 0.0085)
+    # e = 3 mm, v = 25 mm/s -> de/dt = -25 mm/s: ΔKp = 0.015, ΔKi = 0.0015 (see test_fuzzy)
+    strategy.update(0.0085, 0.0055, 0.025, 0.001)
+    assert strategy.outer.kp == pytest.approx(0.065)
+    assert strategy.outer.ki == pytest.approx(0.0025)
+
+
+def test_fuzzy_strokes_are_mirror_symmetric() -> None:
+    up = make_strategy("fuzzy-dual-pi", StrategyConfig(), LIMIT_N)
+    down = make_strategy("fuzzy-dual-pi", StrategyConfig(), LIMIT_N)
+    up.reset(0.0, 0.0, 0.0085)
+    down.reset(0.0, 0.0, -0.0085)
+    for position_mm, velocity in ((0.0, 0.0), (2.0, 0.1), (5.0, 0.2), (7.0, 0.05)):
+        force_up = up.update(0.0085, position_mm / 1000, velocity, 0.001)
+        force_down = down.update(-0.0085, -position_mm / 1000, -velocity, 0.001)
+        assert force_up == pytest.approx(-force_down)
+
+
+def test_reset_clears_integrators_for_a_bumpless_start() -> None:
+    strategy = make_strategy("pi-position", StrategyConfig(), LIMIT_N)
+    strategy.reset(0.0, 0.0, 0.0085)
+    for _ in range(1000):
+        strategy.update(0.0085, 0.0084, 0.0, 0.001)
+    strategy.reset(0.0084, 0.0, 0.0085)
+    assert strategy.update(0.0085, 0.0084, 0.0, 0.001) == pytest.approx(12.0, abs=1e-3)
+
+
+def test_pi_output_limits_and_anti_windup() -> None:
+    pi = PiController(kp=1.0, ki=100.0, limit=10.0)
+    for _ in range(10_000):
+        assert pi.update(50.0, 0.001) == 10.0
+    # the integrator did not wind up: it holds at most limit / ki
+    assert pi.integral <= 10.0 / 100.0 + 1e-12
+    # after the error reverses, the output leaves saturation within a few steps
+    outputs = [pi.update(-5.0, 0.001) for _ in range(20)]
+    assert outputs[0] < 10.0
+    assert outputs[-1] < 0.0
+
+
+def test_pi_ignores_non_finite_errors() -> None:
+    pi = PiController(1.0, 1.0, 5.0)
+    pi.update(1.0, 0.1)
+    state = pi.integral
+    assert pi.update(float("nan"), 0.1) == 0.0
+    assert pi.integral == state
+
+
+def test_speed_sync_torque_opposes_the_speed_difference() -> None:
+    controller = SpeedSyncController(SpeedSyncConfig())
+    controller.reset()
+    # motor too fast for the target gear (dw > 0) -> negative torque, limited
+    assert controller.update(50.0, 0.001) == -100.0
+    controller.reset()
+    assert controller.update(-1.0, 0.001) == pytest.approx(6.0 + 30.0 * 0.001)
