@@ -322,6 +322,12 @@ class Codec:
         return self._decoders[message_name]
 
     # ----------------------------------------------------------------- encode / decode
+    def _plan(self, message_name: str) -> _TxPlan:
+        plan = self._plans.get(message_name)
+        if plan is None:
+            self.message(message_name)  # raises ContractError listing the known names
+        return self._plans[message_name]
+
     def _clamped_values(self, plan: _TxPlan, values: Mapping[str, Any]) -> dict[str, Any]:
         merged: dict[str, Any] = dict(plan.defaults)
         clamps = plan.clamps
@@ -357,10 +363,7 @@ class Codec:
         Signals not given take their initial value. ``counter`` (0..15) is the E2E alive
         counter; ``None`` uses and advances this codec's own per-message counter.
         """
-        plan = self._plans.get(message_name)
-        if plan is None:
-            self.message(message_name)  # raises with the known names
-            raise AssertionError("unreachable")
+        plan = self._plan(message_name)
         merged = self._clamped_values(plan, values)
         protection = plan.e2e
         if protection is not None:
@@ -384,10 +387,7 @@ class Codec:
         timestamp_s: float = 0.0,
     ) -> can.Message:
         """Encode one frame (see :meth:`encode_payload`) as a python-can message."""
-        spec = self._plans[message_name].spec if message_name in self._plans else None
-        if spec is None:
-            self.message(message_name)
-            raise AssertionError("unreachable")
+        spec = self._plan(message_name).spec
         payload = self.encode_payload(message_name, values, counter)
         return can.Message(
             timestamp=timestamp_s,

@@ -228,3 +228,16 @@ def test_a_broken_dbc_fails_loudly(tmp_path: Path) -> None:
         Codec(broken)
     with pytest.raises(ContractError, match="not found"):
         Codec(tmp_path / "missing.dbc")
+
+
+def test_codec_is_the_only_package_module_importing_cantools() -> None:
+    root = DEFAULT_DBC_PATH.parent.parent
+    offenders = []
+    for package in ("can_io", "tcu", "plant_sim"):
+        for path in (root / package).rglob("*.py"):
+            if path == root / "can_io" / "codec.py":
+                continue
+            text = path.read_text(encoding="utf-8")
+            if "import cantools" in text or "from cantools" in text:
+                offenders.append(str(path.relative_to(root)))
+    assert offenders == []
