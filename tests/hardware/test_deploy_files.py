@@ -1,0 +1,107 @@
+"""The deployment files stay consistent with the code they configure.
+
+* The example hardware configs' bus tables are valid for can_io's bus configuration, and the
+  TCU example's other tables are a valid TCU calibration (unknown keys are errors there).
+* The systemd units start the commands the example configs are written for.
+* deploy/vcan/setup-vcan.sh reports a kernel without vcan in one line with exit status 3.
+"""
+
+from __future__ import annotations
+
+import configparser
+import os
+import socket
+import subprocess
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from can_io.bus import BusesConfig
+from tcu.config import config_from_mapping
+
+PROJECT_DIR = Path(__file__).resolve().parents[2]
+CONFIG_DIR = PROJECT_DIR / "deploy" / "config"
+SYSTEMD_DIR = PROJECT_DIR / "deploy" / "systemd"
+SETUP_VCAN = PROJECT_DIR / "deploy" / "vcan" / "setup-vcan.sh"
+SCRIPT_TIMEOUT_S = 60.0
+
+
+def load_toml(path: Path) -> dict[str, object]:
+    with path.open("rb") as handle:
+        return tomllib.load(handle)
+
+
+@pytest.mark.parametrize("name", ["hardware-socketcan.toml", "hardware-plant-sim.toml"])
+def test_example_configs_put_act_on_can1_and_pt_on_can0(name: str) -> None:
+    document = load_toml(CONFIG_DIR / name)
+    buses = BusesConfig.from_mapping(document["buses"])  # type: ignore[arg-type]
+    assert (buses.act.interface, buses.act.channel) == ("socketcan", "can1")
+    assert (buses.pt.interface, buses.pt.channel) == ("socketcan", "can0")
+    assert buses.act.bitrate == buses.pt.bitrate == 1_000_000
+
+
+def test_tcu_example_calibration_tables_are_valid() -> None:
+    document = load_toml(CONFIG_DIR / "hardware-socketcan.toml")
+    document.pop("buses")
+    config = config_from_mapping(document)
+    assert config.scheduler.realtime_priority == 50
+
+
+def read_unit(name: str) -> configparser.ConfigParser:
+    # systemd unit files repeat keys (After=, ExecStart=): keep the last, which is enough here.
+    parser = configparser.ConfigParser(strict=False, interpolation=None)
+    parser.optionxform = str  # type: ignore[assignment,method-assign]
+    parser.read(SYSTEMD_DIR / name)
+    return parser
+
+
+@pytest.mark.parametrize(
+    ("unit", "command"),
+    [("tcu.service", "tcu run --config /etc/tcu/tcu.toml"),
+     ("plant-sim.service", "plant-sim run --config /etc/tcu/plant-sim.toml")],
+)  # fmt: skip
+def test_service_units_run_the_installed_command(unit: str, command: str) -> None:
+    service = read_unit(unit)["Service"]
+    assert service["ExecStart"].endswith("/" + command)
+    assert service["Restart"] == "on-failure"
+    assert int(service["LimitRTPRIO"]) >= 50  # room for the example's realtime_priority
+
+
+@pytest.mark.parametrize(
+    ("name", "iface"), [("80-can0.network", "can0"), ("80-can1.network", "can1")]
+)
+def test_network_files_set_bitrate_and_bus_off_restart(name: str, iface: str) -> None:
+    network = read_unit(name)
+    assert network["Match"]["Name"] == iface
+    assert network["CAN"]["BitRate"] == "1M"
+    assert network["CAN"]["RestartSec"] == "100ms"
+
+
+def kernel_has_can() -> bool:
+    try:
+        socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW).close()
+    except (OSError, AttributeError):
+        return False
+    return True
+
+
+@pytest.mark.skipif(kernel_has_can(), reason="this kernel has CAN: the no-vcan path cannot occur")
+@pytest.mark.skipif(os.geteuid() != 0, reason="needs root to reach the kernel check")
+def test_setup_vcan_names_the_vm_runner_when_the_kernel_has_no_vcan() -> None:
+    result = subprocess.run(
+        [str(SETUP_VCAN), "vcan0"], capture_output=True, text=True, timeout=SCRIPT_TIMEOUT_S
+    )
+    assert result.returncode == 3
+    assert result.stdout == ""
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1
+    assert "this kernel has no vcan support: use deploy/vm/run-in-vm" in lines[0]
+
+
+def test_setup_vcan_rejects_a_bad_interface_name() -> None:
+    result = subprocess.run(
+        [str(SETUP_VCAN), "vcan0;reboot"], capture_output=True, text=True, timeout=SCRIPT_TIMEOUT_S
+    )
+    assert result.returncode == 1
+    assert "bad interface name" in result.stderr
