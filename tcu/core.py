@@ -45,6 +45,7 @@ _INVERTER_STATES = frozenset(int(s) for s in InverterState)
 _REQUESTS = {int(r): r for r in ShiftRequest}
 _TORQUE_PHASES = frozenset({P.IN_GEAR, P.TORQUE_REDUCTION, P.TORQUE_RESTORE})
 _MAX_DT_S = 0.1
+_SLEEVE_SPEED_LIMIT_M_S = 10.0  # far beyond any shift; larger values are decoding errors
 
 
 def _finite(*values: float) -> bool:
@@ -77,6 +78,8 @@ class TcuCore:
         self.ramp_rate_nm_s = cfg.sequencer.torque_ramp_rate_nm_s
         self.position_limit_m = 10.0 * cfg.geometry.travel_max_m  # beyond: a decoding error
         self.motor_speed_limit_rad_s = 2.0 * cfg.limits.motor_speed_max_rad_s
+        self.force_sanity_n = 10.0 * cfg.limits.shift_force_max_n
+        self.torque_sanity_nm = 10.0 * cfg.limits.motor_torque_max_nm
         self.torque_command_nm = 0.0
         self.last_vcu_request = ShiftRequest.NONE
         self.seen_entries = -1
@@ -103,7 +106,11 @@ class TcuCore:
 
     # ----------------------------------------------------------------- the cycle
     def validity(self, inputs: TcuInputs) -> Validity:
-        """Which input groups are usable: flag set, values finite and in a sane range."""
+        """Which input groups are usable: flag set, values finite and in a sane range.
+
+        Sane ranges are wide (10× the travel, the force and torque limits, 2× the speed limit,
+        10 m/s sleeve speed); a value beyond them is a decoding or sensor error, not physics.
+        """
         try:
             actuator = (
                 inputs.actuator_valid is True
@@ -113,12 +120,15 @@ class TcuCore:
                     inputs.shift_force_actual_n,
                 )
                 and abs(inputs.sleeve_position_m) <= self.position_limit_m
+                and abs(inputs.sleeve_velocity_m_s) <= _SLEEVE_SPEED_LIMIT_M_S
+                and abs(inputs.shift_force_actual_n) <= self.force_sanity_n
                 and int(inputs.actuator_state) in _ACTUATOR_STATES
             )
             inverter = (
                 inputs.inverter_valid is True
                 and _finite(inputs.motor_speed_rad_s, inputs.motor_torque_nm)
                 and abs(inputs.motor_speed_rad_s) <= self.motor_speed_limit_rad_s
+                and abs(inputs.motor_torque_nm) <= self.torque_sanity_nm
                 and int(inputs.inverter_state) in _INVERTER_STATES
             )
             speed = (

@@ -28,6 +28,9 @@ from tcu.types import (
 
 P = ShiftPhase
 
+# timers accumulate dt; the tolerance keeps n·dt == budget from missing by a rounding error
+_TIME_EPS_S = 1e-9
+
 TRANSIENT_CODES = frozenset({FaultCode.GUARD_LIMITED, FaultCode.SHIFT_REJECTED})
 
 
@@ -174,14 +177,14 @@ class Sequencer:
         implausible = self._implausibility(inputs, valid)
         if implausible is not none:
             self.implausible_s += dt_s
-            if self.implausible_s >= cfg.sequencer.plausibility_debounce_s:
+            if self.implausible_s >= cfg.sequencer.plausibility_debounce_s - _TIME_EPS_S:
                 events.append((Event.PLAUSIBILITY_FAILED, implausible))
         else:
             self.implausible_s = 0.0
 
         budget = self.budgets_s.get(phase)
         budget_running = not (phase is P.SAFE_NEUTRAL and self.neutral_confirmed)
-        if budget is not None and budget_running and self.phase_time_s >= budget:
+        if budget is not None and budget_running and self.phase_time_s >= budget - _TIME_EPS_S:
             events.append((Event.PHASE_TIMEOUT, none))
 
         all_valid = valid.actuator and valid.inverter and valid.speed and valid.vehicle

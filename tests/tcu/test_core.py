@@ -1,0 +1,333 @@
+"""TcuCore in closed loop with a toy gearbox: shifts, fault paths, start-up, bad inputs."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+
+from tcu.config import SpeedSyncConfig, StrategyConfig, TcuConfig
+from tcu.core import TcuCore
+from tcu.types import (
+    ActuatorState,
+    FaultCode,
+    Gear,
+    InverterState,
+    MotorMode,
+    ShiftPhase,
+    ShiftRequest,
+    TcuInputs,
+    TcuOutputs,
+)
+
+from .toy_plant import ToyPlant, run
+
+P = ShiftPhase
+FULL_SHIFT = [
+    P.IN_GEAR,
+    P.TORQUE_REDUCTION,
+    P.DISENGAGE,
+    P.SPEED_SYNC,
+    P.ENGAGE,
+    P.TORQUE_RESTORE,
+    P.IN_GEAR,
+]
+
+
+def phases(history: list[TcuOutputs]) -> list[ShiftPhase]:
+    sequence: list[ShiftPhase] = []
+    for out in history:
+        if not sequence or sequence[-1] is not out.phase:
+            sequence.append(out.phase)
+    return sequence
+
+
+def started(config: TcuConfig | None = None, **plant: object) -> tuple[TcuCore, ToyPlant]:
+    core = TcuCore(config)
+    toy = ToyPlant(**plant)  # type: ignore[arg-type]
+    run(core, toy, 0.05)
+    assert core.phase is P.IN_GEAR
+    return core, toy
+
+
+@pytest.mark.parametrize("mode", ["torque", "speed"])
+@pytest.mark.parametrize("strategy", ["constant", "pi-position", "dual-pi", "fuzzy-dual-pi"])
+def test_upshift_and_downshift(strategy: str, mode: str) -> None:
+    config = TcuConfig(
+        strategy=StrategyConfig(engage=strategy), speed_sync=SpeedSyncConfig(mode=mode)
+    )
+    core, toy = started(config)
+    toy.shift_request = ShiftRequest.GEAR_2
+    up = run(core, toy, 1.0)
+    assert phases(up) == FULL_SHIFT[1:]
+    assert toy.engaged == 2 and up[-1].current_gear is Gear.GEAR_2
+    assert up[-1].shift_count == 1 and up[-1].fault_code is FaultCode.NONE
+    assert up[-1].motor_torque_request_nm == pytest.approx(toy.driver_demand_nm)
+    sync = [o for o in up if o.phase is P.SPEED_SYNC]
+    expected_mode = MotorMode.TORQUE if mode == "torque" else MotorMode.SPEED
+    assert all(o.motor_mode is expected_mode for o in sync)
+    assert all(o.motor_mode is MotorMode.OFF for o in up if o.phase is P.ENGAGE)
+    toy.shift_request = ShiftRequest.GEAR_1
+    down = run(core, toy, 1.0)
+    assert phases(down) == FULL_SHIFT[1:]
+    assert toy.engaged == 1 and down[-1].shift_count == 2
+    assert core.guard.limited_count == 0
+    assert core.internal_error_count == 0
+
+
+def test_engagement_starts_only_below_the_speed_threshold() -> None:
+    core, toy = started()
+    toy.shift_request = ShiftRequest.GEAR_2
+    history: list[tuple[TcuInputs, TcuOutputs]] = []
+    for _ in range(600):
+        inputs = toy.inputs()
+        out = core.step(inputs, 0.001)
+        history.append((inputs, out))
+        toy.step(out, 0.001)
+    first_engage = next(i for i, (_, o) in enumerate(history) if o.phase is P.ENGAGE)
+    inputs, _ = history[first_engage]
+    dw = inputs.motor_speed_rad_s / 1.3 - inputs.output_shaft_speed_rad_s
+    assert abs(dw) < core.config.speed_sync.threshold_rad_s
+    # synchronised for the debounce time before engaging
+    hold = round(core.config.speed_sync.hold_s / 0.001)
+    for inputs, _ in history[first_engage - hold + 1 : first_engage + 1]:
+        assert abs(inputs.motor_speed_rad_s / 1.3 - inputs.output_shaft_speed_rad_s) < math.pi
+
+
+def test_stuck_sleeve_aborts_to_the_old_gear() -> None:
+    core, toy = started()
+    toy.stuck = True
+    toy.shift_request = ShiftRequest.GEAR_2
+    history = run(core, toy, 1.0)
+    assert phases(history) == [
+        P.TORQUE_REDUCTION,
+        P.DISENGAGE,
+        P.ENGAGE,
+        P.TORQUE_RESTORE,
+        P.IN_GEAR,
+    ]
+    disengage = sum(1 for o in history if o.phase is P.DISENGAGE)
+    assert disengage == round(core.config.sequencer.disengage_budget_s / 0.001)
+    last = history[-1]
+    assert last.current_gear is Gear.GEAR_1 and last.shift_count == 0
+    assert last.fault_code is FaultCode.DISENGAGE_TIMEOUT  # latched
+    assert last.motor_torque_request_nm == pytest.approx(toy.driver_demand_nm)
+
+
+def test_blocked_engagement_retries_then_aborts_then_goes_safe_neutral() -> None:
+    core, toy = started()
+    toy.block_always = True
+    toy.shift_request = ShiftRequest.GEAR_2
+    history = run(core, toy, 3.0)
+    assert phases(history) == [
+        P.TORQUE_REDUCTION,
+        P.DISENGAGE,
+        P.SPEED_SYNC,
+        P.ENGAGE,  # first attempt, gear 2
+        P.DISENGAGE,
+        P.SPEED_SYNC,
+        P.ENGAGE,  # retry, gear 2
+        P.DISENGAGE,
+        P.SPEED_SYNC,
+        P.ENGAGE,  # abort: back to gear 1, blocked too
+        P.SAFE_NEUTRAL,
+    ]
+    targets = [o.target_gear for o in history if o.phase is P.ENGAGE]
+    assert targets[0] is Gear.GEAR_2 and targets[-1] is Gear.GEAR_1
+    last = history[-1]
+    assert last.fault_code is FaultCode.ENGAGE_TIMEOUT
+    assert last.motor_mode is MotorMode.OFF and last.motor_torque_request_nm == 0.0
+    assert last.shift_force_request_n == 0.0  # neutral reached and held
+
+
+def test_failed_synchronisation_aborts_to_the_old_gear() -> None:
+    core, toy = started()
+    toy.motor_inertia_kg_m2 = 1e6  # the EM cannot change speed: synchronisation never succeeds
+    toy.shift_request = ShiftRequest.GEAR_2
+    entries_before = core.sequencer.phase_entries
+    history = run(core, toy, 2.0)
+    # SPEED_SYNC towards gear 2 times out and is re-entered towards gear 1 (a fresh budget)
+    assert phases(history) == [
+        P.TORQUE_REDUCTION,
+        P.DISENGAGE,
+        P.SPEED_SYNC,
+        P.ENGAGE,
+        P.TORQUE_RESTORE,
+        P.IN_GEAR,
+    ]
+    assert core.sequencer.phase_entries - entries_before == 7
+    sync = [o for o in history if o.phase is P.SPEED_SYNC]
+    assert sync[0].target_gear is Gear.GEAR_2 and sync[-1].target_gear is Gear.GEAR_1
+    assert sum(o.target_gear is Gear.GEAR_2 for o in sync) == 1000  # the whole 1 s budget
+    last = history[-1]
+    assert last.current_gear is Gear.GEAR_1 and last.fault_code is FaultCode.SYNC_TIMEOUT
+    assert last.shift_count == 0
+
+
+def test_actuator_input_lost_mid_shift_goes_safe_neutral_with_zero_torque() -> None:
+    core, toy = started()
+    toy.shift_request = ShiftRequest.GEAR_2
+    history = run(core, toy, 0.15)
+    assert history[-1].phase is P.SPEED_SYNC
+    inputs = dataclasses.replace(toy.inputs(), actuator_valid=False)
+    out = core.step(inputs, 0.001)
+    assert out.phase is P.SAFE_NEUTRAL
+    assert out.fault_code is FaultCode.ACTUATOR_RX_INVALID
+    assert out.motor_mode is MotorMode.OFF and out.motor_torque_request_nm == 0.0
+    assert out.shift_force_request_n == 0.0  # position unknown: no force
+
+
+def test_startup_waits_for_valid_inputs_then_reads_the_gear() -> None:
+    core = TcuCore()
+    toy = ToyPlant()
+    invalid = dataclasses.replace(toy.inputs(), speed_valid=False)
+    for _ in range(20):
+        out = core.step(invalid, 0.001)
+        assert out.phase is P.INIT
+        assert not out.shift_actuator_enable and out.shift_force_request_n == 0.0
+        assert out.motor_mode is MotorMode.OFF
+        assert out.fault_code is FaultCode.NONE
+    out = core.step(toy.inputs(), 0.001)
+    assert out.phase is P.IN_GEAR and out.current_gear is Gear.GEAR_1
+    assert out.target_gear is Gear.GEAR_1
+
+
+def test_startup_in_neutral_then_a_request_engages_from_neutral() -> None:
+    core = TcuCore()
+    toy = ToyPlant(x_m=0.0, engaged=0, motor_speed_rad_s=40.0)
+    history = run(core, toy, 0.05)
+    assert history[-1].phase is P.SAFE_NEUTRAL and history[-1].fault_code is FaultCode.NONE
+    core.request_shift(2)
+    history = run(core, toy, 1.0)
+    assert phases(history) == [P.SPEED_SYNC, P.ENGAGE, P.TORQUE_RESTORE, P.IN_GEAR]
+    assert toy.engaged == 2 and history[-1].shift_count == 1
+
+
+def test_manual_request_and_requests_for_the_current_gear() -> None:
+    core, toy = started()
+    core.request_shift(ShiftRequest.GEAR_1)  # already in gear 1: ignored silently
+    history = run(core, toy, 0.05)
+    assert phases(history) == [P.IN_GEAR]
+    assert history[-1].fault_code is FaultCode.NONE
+    core.request_shift(Gear.GEAR_2)
+    history = run(core, toy, 1.0)
+    assert phases(history) == FULL_SHIFT[1:]
+    core.request_shift(7)  # not a gear: ignored
+    assert phases(run(core, toy, 0.05)) == [P.IN_GEAR]
+
+
+def test_request_during_a_shift_is_rejected_and_shown_briefly() -> None:
+    core, toy = started()
+    toy.shift_request = ShiftRequest.GEAR_2
+    history = run(core, toy, 0.06)
+    assert history[-1].phase is P.DISENGAGE
+    core.request_shift(1)
+    out = core.step(toy.inputs(), 0.001)
+    assert out.fault_code is FaultCode.SHIFT_REJECTED and out.phase is P.DISENGAGE
+    history = run(core, toy, 1.0)
+    assert history[-1].phase is P.IN_GEAR and toy.engaged == 2  # the shift went on
+    assert history[-1].fault_code is FaultCode.NONE  # not latching
+
+
+def test_request_with_an_invalid_input_is_rejected() -> None:
+    core, toy = started()
+    core.request_shift(2)
+    out = core.step(dataclasses.replace(toy.inputs(), speed_valid=False), 0.001)
+    assert out.phase is P.IN_GEAR
+    assert out.fault_code is FaultCode.SPEED_RX_INVALID  # latched, hides SHIFT_REJECTED
+    assert core.sequencer.pending_request is ShiftRequest.NONE
+    assert phases(run(core, toy, 0.2)) == [P.IN_GEAR]
+
+
+def test_sleeve_popping_out_of_gear_goes_safe_neutral() -> None:
+    core, toy = started()
+    toy.x_m = -0.004
+    history = run(core, toy, 0.1)
+    assert P.SAFE_NEUTRAL in phases(history)
+    assert history[-1].fault_code is FaultCode.POSITION_IMPLAUSIBLE
+    # the cycle that completes the debounce time already reacts
+    debounce = sum(1 for o in history if o.phase is P.IN_GEAR)
+    assert debounce == round(core.config.sequencer.plausibility_debounce_s / 0.001) - 1
+
+
+def test_speeds_not_matching_the_ratio_go_safe_neutral() -> None:
+    core, toy = started()
+    bad = dataclasses.replace(toy.inputs(), output_shaft_speed_rad_s=10.0)
+    outs = [core.step(bad, 0.001) for _ in range(30)]
+    assert outs[-1].phase is P.SAFE_NEUTRAL
+    assert outs[-1].fault_code is FaultCode.SPEED_IMPLAUSIBLE
+
+
+def test_inverter_fault_in_gear_latches_and_blocks_shifts() -> None:
+    core, toy = started()
+    faulted = dataclasses.replace(toy.inputs(), inverter_state=InverterState.FAULT)
+    core.request_shift(2)
+    out = core.step(faulted, 0.001)
+    assert out.phase is P.IN_GEAR and out.fault_code is FaultCode.INVERTER_REPORTED_FAULT
+    assert core.sequencer.pending_request is ShiftRequest.NONE
+
+
+def test_safe_neutral_timeout_latches_the_fault_and_clear_restarts() -> None:
+    core, toy = started()
+    toy.stuck = True
+    toy.x_m = -0.004  # implausible and stuck
+    history = run(core, toy, 1.0)
+    assert history[-1].phase is P.FAULT_LATCHED
+    assert history[-1].fault_code is FaultCode.DISENGAGE_TIMEOUT
+    assert not history[-1].shift_actuator_enable and history[-1].motor_mode is MotorMode.OFF
+    toy.stuck = False
+    toy.x_m = -0.0085
+    core.clear_faults()
+    history = run(core, toy, 0.05)
+    assert history[-1].phase is P.IN_GEAR and history[-1].fault_code is FaultCode.NONE
+
+
+BAD_VALUES = [float("nan"), float("inf"), -float("inf"), 1e300]
+
+
+@pytest.mark.parametrize("value", BAD_VALUES)
+@pytest.mark.parametrize(
+    "field",
+    [
+        "sleeve_position_m",
+        "sleeve_velocity_m_s",
+        "shift_force_actual_n",
+        "motor_speed_rad_s",
+        "motor_torque_nm",
+        "output_shaft_speed_rad_s",
+        "driver_torque_demand_nm",
+    ],
+)
+def test_bad_values_never_raise_and_count_as_invalid(field: str, value: float) -> None:
+    core, toy = started()
+    toy.shift_request = ShiftRequest.GEAR_2
+    run(core, toy, 0.15)
+    out = core.step(dataclasses.replace(toy.inputs(), **{field: value}), float("nan"))
+    assert core.internal_error_count == 0
+    for number in (out.shift_force_request_n, out.motor_torque_request_nm):
+        assert math.isfinite(number)
+    assert out.phase in (P.SAFE_NEUTRAL, P.SPEED_SYNC)  # vehicle data is not needed in sync
+    assert not (field != "driver_torque_demand_nm" and out.phase is P.SPEED_SYNC)
+
+
+def test_garbage_enums_and_dt_never_raise() -> None:
+    core, toy = started()
+    garbage = dataclasses.replace(
+        toy.inputs(),
+        actuator_state=99,  # type: ignore[arg-type]
+        inverter_state=-1,  # type: ignore[arg-type]
+        shift_request=5,  # type: ignore[arg-type]
+    )
+    for dt in (0.0, -1.0, float("inf"), 10.0):
+        out = core.step(garbage, dt)
+        assert math.isfinite(out.shift_force_request_n)
+    assert core.internal_error_count == 0
+    assert core.step(None, 0.001).motor_mode is MotorMode.OFF  # type: ignore[arg-type]
+    assert core.internal_error_count == 1  # the last line of defence, counted
+
+
+def test_actuator_state_values_are_read() -> None:
+    core, toy = started()
+    out = core.step(dataclasses.replace(toy.inputs(), actuator_state=ActuatorState.FAULT), 0.001)
+    assert out.fault_code is FaultCode.ACTUATOR_REPORTED_FAULT and out.phase is P.IN_GEAR
