@@ -12,9 +12,7 @@ import sys
 from collections.abc import Sequence
 
 # Modules listed here are loaded lazily so that `tcu --help` stays fast.
-COMMAND_MODULES: tuple[str, ...] = (
-    "tcu.commands.busload",
-)
+COMMAND_MODULES: tuple[str, ...] = ("tcu.commands.busload",)
 
 
 class UserError(Exception):
