@@ -1,0 +1,96 @@
+"""Output guard rules, tested directly (independent of the sequencer)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from tcu.config import TcuConfig
+from tcu.safety import OutputGuard
+from tcu.types import MotorMode, ShiftPhase
+
+P = ShiftPhase
+SYNCED = (65.0, 50.0)  # motor, output shaft rad/s: dw(gear 2) = 0, dw(gear 1) = -24
+UNSYNCED = (125.0, 50.0)  # dw(gear 2) = 46 rad/s, dw(gear 1) = 0
+
+
+def check(guard: OutputGuard, phase=P.ENGAGE, x=0.0, speeds=SYNCED, speeds_valid=True, **cmd):
+    command = {
+        "enable": True,
+        "force_n": 0.0,
+        "mode": MotorMode.OFF,
+        "torque_nm": 0.0,
+        "speed_rad_s": 0.0,
+    } | cmd
+    return guard.check(phase, x, True, speeds[0], speeds[1], speeds_valid, **command)
+
+
+def test_engagement_force_needs_a_small_speed_difference() -> None:
+    guard = OutputGuard(TcuConfig())
+    assert check(guard, force_n=200.0).shift_force_request_n == 200.0
+    blocked = check(guard, force_n=200.0, speeds=UNSYNCED)
+    assert blocked.shift_force_request_n == 0.0 and blocked.limited
+    assert check(guard, force_n=200.0, speeds_valid=False).shift_force_request_n == 0.0
+    assert check(guard, force_n=200.0, speeds=(math.nan, 50.0)).shift_force_request_n == 0.0
+    # towards gear 1 with gear 1 synchronised is fine
+    assert check(guard, force_n=-200.0, speeds=UNSYNCED).shift_force_request_n == -200.0
+    assert guard.limited_count == 3
+
+
+def test_force_allowed_when_disengaging_or_already_engaged() -> None:
+    guard = OutputGuard(TcuConfig())
+    # leaving gear 1 towards neutral pushes in the gear-2 direction: allowed before neutral
+    assert check(guard, x=-0.006, force_n=150.0, speeds=UNSYNCED).shift_force_request_n == 150.0
+    # in gear 2 already: holding / pushing to full depth is allowed
+    assert check(guard, x=0.008, force_n=150.0, speeds=UNSYNCED).shift_force_request_n == 150.0
+    assert guard.limited_count == 0
+
+
+def test_force_limits_enable_and_phase() -> None:
+    guard = OutputGuard(TcuConfig())
+    assert check(guard, force_n=1000.0).shift_force_request_n == 300.0
+    assert check(guard, force_n=math.nan).shift_force_request_n == 0.0
+    assert check(guard, enable=False, force_n=100.0).shift_force_request_n == 0.0
+    out = check(guard, phase=P.FAULT_LATCHED, force_n=100.0)
+    assert not out.shift_actuator_enable and out.shift_force_request_n == 0.0
+    assert not check(guard, phase=P.INIT).shift_actuator_enable
+
+
+@pytest.mark.parametrize(
+    ("phase", "limit"),
+    [
+        (P.INIT, 0.0),
+        (P.IN_GEAR, 250.0),
+        (P.TORQUE_REDUCTION, 250.0),
+        (P.DISENGAGE, 0.0),
+        (P.SPEED_SYNC, 100.0),
+        (P.ENGAGE, 0.0),
+        (P.TORQUE_RESTORE, 250.0),
+        (P.SAFE_NEUTRAL, 0.0),
+        (P.FAULT_LATCHED, 0.0),
+    ],
+)
+def test_motor_torque_limited_by_phase(phase: ShiftPhase, limit: float) -> None:
+    guard = OutputGuard(TcuConfig())
+    out = check(guard, phase=phase, mode=MotorMode.TORQUE, torque_nm=-400.0)
+    assert out.motor_torque_request_nm == -limit
+    assert out.limited
+    if limit == 0.0:
+        assert out.motor_mode is MotorMode.OFF
+
+
+def test_speed_mode_only_in_speed_sync_and_clipped() -> None:
+    guard = OutputGuard(TcuConfig())
+    out = check(guard, phase=P.SPEED_SYNC, mode=MotorMode.SPEED, speed_rad_s=5000.0)
+    assert out.motor_mode is MotorMode.SPEED and out.motor_speed_request_rad_s == 1200.0
+    out = check(guard, phase=P.IN_GEAR, mode=MotorMode.SPEED, speed_rad_s=100.0)
+    assert out.motor_mode is MotorMode.OFF and out.motor_speed_request_rad_s == 0.0
+    assert check(guard, phase=P.IN_GEAR, mode=MotorMode.TORQUE, torque_nm=math.inf).limited
+
+
+def test_clean_commands_pass_unchanged() -> None:
+    guard = OutputGuard(TcuConfig())
+    out = check(guard, phase=P.IN_GEAR, x=-0.0085, mode=MotorMode.TORQUE, torque_nm=120.0)
+    assert out == (True, 0.0, MotorMode.TORQUE, 120.0, 0.0, False)
+    assert guard.limited_count == 0
