@@ -14,6 +14,7 @@ from collections.abc import Sequence
 # Modules listed here are loaded lazily so that `tcu --help` stays fast.
 COMMAND_MODULES: tuple[str, ...] = (
     "plant_sim.commands.experiment",
+    "plant_sim.commands.calibrate",
 )
 
 

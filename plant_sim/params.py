@@ -159,7 +159,9 @@ class ConeSyncParams:
     """Traditional single-cone synchronizer with a blocking ring."""
 
     ring_inertia_kg_m2: float = _p(5.0e-4, "kg*m^2", "pos", "blocking ring")
-    index_angle_rad: float = _p(0.1, "rad", "pos", "ring lug play in the hub (half tooth)")
+    index_angle_rad: float = _p(
+        0.02, "rad", "pos", "ring lug play: puts the ring chamfer 0.65 mm into the sleeve path"
+    )
     lug_stiffness_nm_rad: float = _p(3.0e4, "N*m/rad", "pos", "ring lug against hub slot")
     lug_damping_nm_s_rad: float = _p(1.0, "N*m*s/rad", "nonneg", "ring lug against hub slot")
     cone_friction_coeff: float = _p(0.10, "-", "nonneg", "mu_c brass/steel in ATF")

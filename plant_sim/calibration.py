@@ -1,0 +1,257 @@
+"""Fit free plant parameters to a table of measured shift results (scipy.optimize).
+
+Data format: :file:`plant_sim/data/paper_tables.csv` (comment lines start with ``#``; the
+header documents each column). A user's own bench data in the same format works unchanged.
+Each row becomes one simulation point (rows with equal conditions share one run); the residual
+of a row is the relative error (model - measured) / measured. A run that fails to engage gives
+a residual of ``FAIL_RESIDUAL`` for its rows.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from plant_sim.experiments import PointSpec, map_points
+from plant_sim.metrics import JerkEvaluation
+from plant_sim.params import (
+    ParameterError,
+    PlantParams,
+    check_value,
+    params_to_dict,
+    with_overrides,
+)
+
+DEFAULT_DATA_PATH = Path(__file__).parent / "data" / "paper_tables.csv"
+METRICS = ("t_s_s", "t_p_s", "jerk_max_m_s3", "work_j")
+RUNS = ("engagement", "whole_shift")
+FAIL_RESIDUAL = 2.0
+COLUMNS = ("table", "synchronizer", "run", "speed_difference_rpm", "shift_force_n", "overrides",
+           "metric", "value", "fit", "note")
+
+
+class DataError(ValueError):
+    """The measured-results file is malformed; the message names the line and column."""
+
+
+@dataclass(frozen=True)
+class MeasuredRow:
+    table: str
+    synchronizer: str
+    run: str
+    speed_difference_rpm: float
+    shift_force_n: float
+    overrides: tuple[tuple[str, float], ...]
+    metric: str
+    value: float
+    fit: bool
+    note: str
+
+    @property
+    def runnable(self) -> bool:
+        return self.run in RUNS
+
+    def condition_key(self) -> tuple[Any, ...]:
+        return (self.synchronizer, self.run, self.speed_difference_rpm, self.shift_force_n,
+                self.overrides)
+
+
+def load_measured(path: str | Path | None = None) -> list[MeasuredRow]:
+    """Parse a measured-results CSV; raises DataError naming the line and column."""
+    path = Path(path) if path is not None else DEFAULT_DATA_PATH
+    try:
+        text = Path(path).read_text()
+    except FileNotFoundError:
+        raise DataError(f"data file not found: {path}") from None
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    reader = csv.DictReader(io.StringIO("\n".join(lines)))
+    if reader.fieldnames is None or tuple(reader.fieldnames) != COLUMNS:
+        raise DataError(f"{path}: header must be {','.join(COLUMNS)}")
+    rows = []
+    for n, rec in enumerate(reader, start=2):
+        where = f"{path}: data line {n}"
+        try:
+            syn = rec["synchronizer"].strip()
+            if syn not in ("spring", "cone"):
+                raise DataError(f"{where}: synchronizer must be spring or cone, got {syn!r}")
+            metric = rec["metric"].strip()
+            if metric not in METRICS:
+                raise DataError(f"{where}: metric must be one of {', '.join(METRICS)}")
+            value = float(rec["value"])
+            dw = float(rec["speed_difference_rpm"])
+            force = float(rec["shift_force_n"])
+            for name, v in (("value", value), ("speed_difference_rpm", dw),
+                            ("shift_force_n", force)):
+                if not math.isfinite(v):
+                    raise DataError(f"{where}: {name} must be finite")
+            if value <= 0.0:
+                raise DataError(f"{where}: value must be > 0 (relative errors)")
+            if not 0.0 < force <= 2000.0:
+                raise DataError(f"{where}: shift_force_n must be within (0, 2000] N")
+            ov = []
+            for item in filter(None, (s.strip() for s in (rec["overrides"] or "").split(";"))):
+                if "=" not in item:
+                    raise DataError(f"{where}: override {item!r} must be section.field=value")
+                key, val = item.split("=", 1)
+                try:
+                    ov.append((key.strip(), float(check_value(key.strip(), float(val)))))
+                except ValueError as exc:
+                    raise DataError(f"{where}: {exc}") from None
+            fit = rec["fit"].strip()
+            if fit not in ("0", "1"):
+                raise DataError(f"{where}: fit must be 0 or 1")
+        except (TypeError, KeyError):
+            raise DataError(f"{where}: missing column") from None
+        except ValueError as exc:
+            if isinstance(exc, DataError):
+                raise
+            raise DataError(f"{where}: {exc}") from None
+        rows.append(MeasuredRow(rec["table"].strip(), syn, rec["run"].strip(), dw, force,
+                                tuple(ov), metric, value, fit == "1", rec["note"].strip()))
+    return rows
+
+
+@dataclass(frozen=True)
+class FreeParameter:
+    name: str  # section.field
+    lower: float
+    upper: float
+
+
+DEFAULT_FREE: tuple[FreeParameter, ...] = (
+    FreeParameter("sleeve.axial_damping_n_s_m", 20.0, 1500.0),
+    FreeParameter("powertrain.tyre_damping_nm_s_rad", 20.0, 2000.0),
+    FreeParameter("powertrain.half_shaft_stiffness_nm_rad", 3.0e3, 4.0e4),
+    FreeParameter("sleeve.mass_kg", 0.3, 3.0),
+)
+
+
+def parse_free(spec: str) -> FreeParameter:
+    """``section.field:lower:upper`` -> FreeParameter (bounds checked against the field rule)."""
+    parts = spec.split(":")
+    if len(parts) != 3:
+        raise ParameterError(f"free parameter {spec!r} must be section.field:lower:upper")
+    name = parts[0].strip()
+    try:
+        lo, hi = float(parts[1]), float(parts[2])
+    except ValueError:
+        raise ParameterError(f"{name}: bounds must be numbers, got {parts[1]!r}, {parts[2]!r}")
+    check_value(name, lo)
+    check_value(name, hi)
+    if not lo < hi:
+        raise ParameterError(f"{name}: lower bound must be < upper bound")
+    return FreeParameter(name, lo, hi)
+
+
+@dataclass
+class CellReport:
+    row: MeasuredRow
+    model: float
+
+    @property
+    def error(self) -> float:
+        return (self.model - self.row.value) / self.row.value if math.isfinite(self.model) else math.nan
+
+
+def evaluate(params: PlantParams, rows: Sequence[MeasuredRow], workers: int | None = None,
+             jerk: JerkEvaluation = JerkEvaluation()) -> list[CellReport]:
+    """Simulate every distinct condition once and report each runnable row's model value."""
+    runnable = [r for r in rows if r.runnable]
+    keys: list[tuple[Any, ...]] = []
+    for r in runnable:
+        if r.condition_key() not in keys:
+            keys.append(r.condition_key())
+    base = params_to_dict(params)
+    specs = [PointSpec(base, k[0], k[1], k[2], k[3], k[4], jerk=jerk) for k in keys]
+    results = dict(zip(keys, map_points(specs, workers), strict=True))
+    out = []
+    for r in runnable:
+        res = results[r.condition_key()]
+        v = res.metrics[r.metric]
+        out.append(CellReport(r, float(v) if isinstance(v, float | int) else math.nan))
+    return out
+
+
+def residuals(cells: Sequence[CellReport], fit_only: bool = True) -> np.ndarray:
+    return np.array([c.error if math.isfinite(c.error) else FAIL_RESIDUAL
+                     for c in cells if c.row.fit or not fit_only])
+
+
+@dataclass
+class FitResult:
+    params: PlantParams
+    values: dict[str, float]
+    cells: list[CellReport]
+    cost_start: float
+    cost_end: float
+    evaluations: int
+
+
+def fit(params: PlantParams, rows: Sequence[MeasuredRow],
+        free: Sequence[FreeParameter] = DEFAULT_FREE, *, workers: int | None = None,
+        max_evaluations: int = 60, jerk: JerkEvaluation = JerkEvaluation(),
+        log: Callable[[str], None] | None = None) -> FitResult:
+    """Least-squares fit of ``free`` parameters (log-scaled, bounded) to the fit rows."""
+    from scipy.optimize import least_squares
+
+    fit_rows = [r for r in rows if r.fit and r.runnable]
+    if not fit_rows:
+        raise DataError("no runnable rows with fit=1 in the data")
+    lo = np.log([f.lower for f in free])
+    hi = np.log([f.upper for f in free])
+    x0 = np.log([min(max(params.get(f.name), f.lower), f.upper) for f in free])
+    n_eval = 0
+
+    def with_x(x: np.ndarray) -> PlantParams:
+        return with_overrides(params, {f.name: float(math.exp(v)) for f, v in zip(free, x,
+                                                                                   strict=True)})
+
+    def fun(x: np.ndarray) -> np.ndarray:
+        nonlocal n_eval
+        n_eval += 1
+        res = residuals(evaluate(with_x(x), fit_rows, workers, jerk))
+        if log:
+            vals = ", ".join(f"{f.name.split('.')[-1]}={math.exp(v):.4g}" for f, v in
+                             zip(free, x, strict=True))
+            log(f"  eval {n_eval:3d}: rms rel. error {np.sqrt(np.mean(res**2)):.4f}  [{vals}]")
+        return res
+
+    r0 = fun(x0)
+    sol = least_squares(fun, x0, bounds=(lo, hi), diff_step=0.05, max_nfev=max_evaluations,
+                        x_scale=1.0, method="trf")
+    x_best = sol.x if 0.5 * np.sum(sol.fun**2) <= 0.5 * np.sum(r0**2) else x0
+    best = with_x(x_best)
+    cells = evaluate(best, rows, workers, jerk)
+    return FitResult(best, {f.name: float(math.exp(v)) for f, v in zip(free, x_best, strict=True)},
+                     cells, float(np.sqrt(np.mean(r0**2))),
+                     float(np.sqrt(np.mean(residuals(cells) ** 2))), n_eval)
+
+
+def format_report(cells: Sequence[CellReport], rows: Sequence[MeasuredRow]) -> str:
+    lines = [f"  {'table':5} {'sync':6} {'run':11} {'dw rpm':>6} {'F N':>5} {'overrides':34} "
+             f"{'metric':14} {'measured':>9} {'model':>9} {'error':>8} fit"]
+    for c in cells:
+        r = c.row
+        ov = ";".join(f"{k.split('.')[-1]}={v:g}" for k, v in r.overrides)
+        model = f"{c.model:9.4f}" if math.isfinite(c.model) else "   failed"
+        err = f"{100 * c.error:+7.1f}%" if math.isfinite(c.error) else "     n/a"
+        lines.append(f"  {r.table:5} {r.synchronizer:6} {r.run:11} {r.speed_difference_rpm:6g} "
+                     f"{r.shift_force_n:5g} {ov:34} {r.metric:14} {r.value:9.4f} {model} {err} "
+                     f"{'yes' if r.fit else 'no'}")
+    skipped = [r for r in rows if not r.runnable]
+    if skipped:
+        lines.append(f"  ({len(skipped)} rows not runnable here: "
+                     f"{', '.join(sorted({r.run for r in skipped}))})")
+    errs = [abs(c.error) for c in cells if c.row.fit and math.isfinite(c.error)]
+    if errs:
+        within = sum(e <= 0.2 for e in errs)
+        lines.append(f"  fit rows: {within}/{len(errs)} within +-20 %, max |error| "
+                     f"{100 * max(errs):.1f} %, rms {100 * math.sqrt(np.mean(np.square(errs))):.1f} %")
+    return "\n".join(lines)

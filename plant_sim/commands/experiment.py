@@ -1,0 +1,90 @@
+"""``plant-sim experiment NAME``: reproduce the paper's Tables 2-6 offline."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+from plant_sim.cli import UserError
+
+NAME = "experiment"
+HELP = "run an offline experiment: compare, stiffness, speed-diff, inertia, force (Tables 2-6)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("name", choices=("compare", "stiffness", "speed-diff", "inertia", "force"))
+    parser.add_argument("--params", type=Path, default=None,
+                        help="parameter TOML (default: the shipped calibrated set)")
+    parser.add_argument("--values", type=str, default=None,
+                        help="comma-separated swept values replacing the table's own")
+    parser.add_argument("--json", action="store_true", help="print rows as JSON")
+    parser.add_argument("--out", type=Path, default=None, help="write CSV and PNG plots here")
+    parser.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    parser.add_argument("--jerk-rate-hz", type=float, default=1000.0,
+                        help="acceleration sample rate for jerk (default 1000)")
+    parser.add_argument("--jerk-cutoff-hz", type=float, default=30.0,
+                        help="Butterworth low-pass cutoff for jerk (default 30)")
+    parser.add_argument("--jerk-order", type=int, default=2, help="filter order (default 2)")
+    parser.add_argument("--jerk-causal", action="store_true",
+                        help="causal filter instead of zero-phase")
+    parser.add_argument("--no-progress", action="store_true")
+
+
+def run(args: argparse.Namespace) -> int:
+    from plant_sim.experiments import SWEEPS, format_table, run_sweep, write_outputs
+    from plant_sim.metrics import JerkEvaluation
+    from plant_sim.params import ParameterError, load_params
+
+    try:
+        params = load_params(args.params)
+    except ParameterError as exc:
+        raise UserError(str(exc)) from None
+    try:
+        jerk = JerkEvaluation(args.jerk_rate_hz, args.jerk_cutoff_hz, args.jerk_order,
+                              not args.jerk_causal)
+    except ValueError as exc:
+        raise UserError(f"jerk evaluation: {exc}") from None
+    values = None
+    if args.values:
+        try:
+            values = [float(v) for v in args.values.split(",")]
+        except ValueError:
+            raise UserError(f"--values must be comma-separated numbers, got {args.values!r}") from None
+    if args.workers is not None and args.workers < 1:
+        raise UserError("--workers must be >= 1")
+    sweep = SWEEPS[args.name]
+    n_points = len(values) if values is not None else len(sweep.values)
+    if args.name == "compare":
+        n_points = 2
+    bar = None
+    if not args.no_progress and not args.json and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_points, desc=args.name, unit="pt", file=sys.stderr)
+    t0 = time.perf_counter()
+    try:
+        outcome = run_sweep(args.name, params, values, args.workers, jerk,
+                            keep_traces=args.out is not None,
+                            progress=bar.update if bar else None)
+    except (ParameterError, ValueError) as exc:
+        raise UserError(str(exc)) from None
+    finally:
+        if bar:
+            bar.close()
+    elapsed = time.perf_counter() - t0
+    if args.json:
+        clean = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                  for k, v in row.items()} for row in outcome.rows]
+        print(json.dumps(clean, indent=2))
+    else:
+        print(format_table(sweep, outcome.rows))
+        print(f"  ({len(outcome.rows)} points in {elapsed:.1f} s)")
+    if args.out is not None:
+        for path in write_outputs(sweep, outcome.results, outcome.rows, args.out, jerk):
+            if not args.json:
+                print(f"  wrote {path}")
+    return 0
