@@ -15,6 +15,7 @@ from collections.abc import Sequence
 COMMAND_MODULES: tuple[str, ...] = (
     "plant_sim.commands.experiment",
     "plant_sim.commands.calibrate",
+    "plant_sim.commands.run",
 )
 
 

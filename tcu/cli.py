@@ -12,7 +12,12 @@ import sys
 from collections.abc import Sequence
 
 # Modules listed here are loaded lazily so that `tcu --help` stays fast.
-COMMAND_MODULES: tuple[str, ...] = ("tcu.commands.busload",)
+COMMAND_MODULES: tuple[str, ...] = (
+    "tcu.commands.run",
+    "tcu.commands.shift",
+    "cosim.demo",  # needs the plant as well: lives in the co-simulation harness
+    "tcu.commands.busload",
+)
 
 
 class UserError(Exception):

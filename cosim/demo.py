@@ -1,0 +1,223 @@
+"""``tcu demo``: a full shift, TCU and plant in one process on python-can's virtual bus.
+
+Registered as a subcommand of the ``tcu`` command line; it lives here because it needs both
+services (they still meet only through CAN frames).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from cosim.run import CosimResult, CosimScenario, run_cosim
+from plant_sim.nodes import ShiftEvent
+from plant_sim.params import ParameterError, load_params
+from tcu.cli import UserError
+from tcu.config import STRATEGY_NAMES, TcuConfigError, load_config
+
+NAME = "demo"
+HELP = (
+    "run a 1->2 upshift (or --downshift): TCU and simulated plant in one process on "
+    "python-can's virtual bus, lockstep by default; prints phases and shift KPIs"
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--downshift", action="store_true", help="shift 2->1 instead of 1->2")
+    parser.add_argument(
+        "--strategy",
+        choices=STRATEGY_NAMES,
+        default=None,
+        help="engagement shift-force strategy (default: the calibration's, fuzzy-dual-pi)",
+    )
+    parser.add_argument(
+        "--synchronizer",
+        choices=("spring", "cone"),
+        default="spring",
+        help="spring-based synchronizer (default) or the traditional cone synchronizer",
+    )
+    parser.add_argument(
+        "--config", type=Path, help="TCU calibration TOML (default: tcu/data/tcu_default.toml)"
+    )
+    parser.add_argument(
+        "--plant-params", type=Path, help="plant parameter TOML (default: the shipped set)"
+    )
+    parser.add_argument(
+        "--time-mode",
+        choices=("lockstep", "realtime"),
+        default="lockstep",
+        help="lockstep: deterministic simulated time (default); realtime: both sides "
+        "free-running on the wall clock",
+    )
+    parser.add_argument(
+        "--duration", type=float, default=None, metavar="S", help="simulated time (default 1 s)"
+    )
+    parser.add_argument(
+        "--shift-every",
+        type=float,
+        default=None,
+        metavar="S",
+        help="request a shift every S seconds, alternating gears (default: one shift at 0.1 s)",
+    )
+    parser.add_argument("--log", type=Path, help="write the bus traffic as a candump -L log")
+    parser.add_argument("--plot", type=Path, help="write a PNG of the shift (like Fig. 12)")
+    parser.add_argument("--json", action="store_true", help="print the results as JSON")
+
+
+def _scenario(args: argparse.Namespace) -> CosimScenario:
+    base = CosimScenario.single_shift(
+        downshift=args.downshift, synchronizer=args.synchronizer, strategy=args.strategy
+    )
+    duration_s = args.duration if args.duration is not None else base.duration_s
+    if not (math.isfinite(duration_s) and 0.05 <= duration_s <= 3600):
+        raise UserError(f"--duration must be in [0.05, 3600] s, got {duration_s}")
+    shifts = base.shifts
+    if args.shift_every is not None:
+        if not (math.isfinite(args.shift_every) and args.shift_every >= 0.3):
+            raise UserError(f"--shift-every must be at least 0.3 s, got {args.shift_every}")
+        gear = base.shifts[0].gear
+        events = []
+        at_s = base.shifts[0].at_s
+        while at_s < duration_s:
+            events.append(ShiftEvent(round(at_s, 6), gear))
+            gear = 1 if gear == 2 else 2
+            at_s += args.shift_every
+        shifts = tuple(events)
+    return CosimScenario(
+        synchronizer=base.synchronizer,
+        strategy=base.strategy,
+        initial_gear=base.initial_gear,
+        vehicle_speed_m_s=base.vehicle_speed_m_s,
+        driver_torque_nm=base.driver_torque_nm,
+        shifts=shifts,
+        duration_s=duration_s,
+        time_mode=args.time_mode,
+    )
+
+
+def result_document(result: CosimResult) -> dict[str, Any]:
+    """The machine-readable form of a run (what ``--json`` prints)."""
+    scenario = result.scenario
+    stats = result.tcu.scheduler.stats()
+    calibration = result.tcu.config.calibration
+    return {
+        "scenario": {
+            "synchronizer": scenario.synchronizer,
+            "strategy": calibration.strategy.engage,
+            "time_mode": scenario.time_mode,
+            "duration_s": scenario.duration_s,
+            "shifts": [{"at_s": e.at_s, "gear": e.gear} for e in scenario.shifts],
+        },
+        "phases": [{"time_s": round(p.time_s, 6), "phase": p.phase.name} for p in result.phases],
+        "phase_durations_s": {k: round(v, 6) for k, v in result.phase_durations_s().items()},
+        "shifts": [
+            {
+                "requested_at_s": s.requested_at_s,
+                "target_gear": s.target_gear,
+                **{k: _json_number(v) for k, v in s.metrics.as_dict().items()},
+            }
+            for s in result.shifts
+        ],
+        "final": {
+            "phase": result.tcu.node.phase.name,
+            "fault_code": (
+                result.tcu.node.last_outputs.fault_code.name
+                if result.tcu.node.last_outputs is not None
+                else "NONE"
+            ),
+            "engaged_gear": result.plant.nodes.last_outputs.engaged_gear,
+        },
+        "scheduler": {
+            "ticks": stats.ticks,
+            "overruns": stats.overruns,
+            "missed_ticks": stats.missed_ticks,
+            "lateness_median_s": stats.lateness_median_s,
+            "lateness_p99_s": stats.lateness_p99_s,
+            "lateness_max_s": stats.lateness_max_s,
+        },
+        "rx_faults": result.tcu.node.rx.total_faults(),
+    }
+
+
+def _json_number(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def format_result(document: dict[str, Any]) -> str:
+    scenario = document["scenario"]
+    lines = [
+        f"shift demo: {scenario['synchronizer']} synchronizer, strategy "
+        f"{scenario['strategy']}, {scenario['time_mode']}, {scenario['duration_s']:g} s",
+        "",
+        "phases (TCU):",
+    ]
+    for phase in document["phases"]:
+        lines.append(f"  {phase['time_s'] * 1e3:9.1f} ms  {phase['phase']}")
+    lines += ["", "phase durations:"]
+    for name, duration_s in document["phase_durations_s"].items():
+        lines.append(f"  {name:<17} {duration_s * 1e3:8.1f} ms")
+    for shift in document["shifts"]:
+        lines += [
+            "",
+            f"shift to gear {shift['target_gear']} requested at "
+            f"{shift['requested_at_s'] * 1e3:.0f} ms (plant-side KPIs):",
+            f"  engaged                  {'yes' if shift['engaged'] else 'NO'}",
+            f"  t_s  engaging time       {_ms(shift['t_s_s'])}",
+            f"  t_p  power interruption  {_ms(shift['t_p_s'])}",
+            f"  max |jerk|               {_num(shift['jerk_max_m_s3'], 'm/s^3')}",
+            f"  W    shift-motor work    {_num(shift['work_j'], 'J')}",
+            f"  sleeve impact speed      {_num(shift['impact_speed_m_s'], 'm/s')}",
+            f"  synchronizer friction    {_num(shift['friction_work_j'], 'J')}",
+        ]
+    final = document["final"]
+    sched = document["scheduler"]
+    lines += [
+        "",
+        f"end: phase {final['phase']}, fault {final['fault_code']}, "
+        f"plant in gear {final['engaged_gear']}",
+        f"scheduler: {sched['ticks']} ticks, {sched['overruns']} overruns, lateness "
+        f"median {sched['lateness_median_s'] * 1e6:.0f} us, p99 "
+        f"{sched['lateness_p99_s'] * 1e6:.0f} us; RX faults {document['rx_faults']}",
+    ]
+    return "\n".join(lines)
+
+
+def _ms(value: float | None) -> str:
+    return "     -" if value is None else f"{value * 1e3:8.1f} ms"
+
+
+def _num(value: float | None, unit: str) -> str:
+    return "     -" if value is None else f"{value:8.3f} {unit}"
+
+
+def run(args: argparse.Namespace) -> int:
+    scenario = _scenario(args)
+    try:
+        calibration = load_config(args.config)
+        params = load_params(args.plant_params)
+    except (TcuConfigError, ParameterError) as exc:
+        raise UserError(str(exc)) from None
+    try:
+        result = run_cosim(scenario, calibration, params, log_path=args.log)
+    except ValueError as exc:  # a config combination the services refuse
+        raise UserError(str(exc)) from None
+    document = result_document(result)
+    if args.plot is not None:
+        from cosim.plot import plot_shift
+
+        plot_shift(result, args.plot)
+    if args.json:
+        print(json.dumps(document, indent=2))
+    else:
+        print(format_result(document))
+        if args.log is not None:
+            print(f"candump log: {args.log}")
+        if args.plot is not None:
+            print(f"plot: {args.plot}")
+    shifted = all(shift["engaged"] for shift in document["shifts"])
+    return 0 if shifted and document["shifts"] else 1

@@ -1,0 +1,228 @@
+"""The plant as CAN nodes: shift actuator (SAC), EM inverter (INV), transmission sensors (TSM)
+and the vehicle/driver side (VCU), speaking the DBC.
+
+:class:`PlantNodes` decodes the TCU's commands, steps the :class:`~plant_sim.plant.Plant`, and
+returns every sensor and status frame due at its DBC cycle time (counters and CRC filled).
+Which nodes it plays is configurable: a node left out is not transmitted, so a real ECU can
+take its place on the bus.
+
+Actuator-side safety contract (what a real smart actuator must do too): when TCU_ShiftCmd has
+been missing or failed E2E for longer than its RX timeout (:attr:`command_timeout_s`,
+``timeout_cycles`` × 1 ms cycle), the actuator drops its force to zero and reports SAFE_STOP.
+The inverter likewise falls back to zero torque when TCU_MotorCmd times out.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import can
+import numpy as np
+
+from can_io.codec import Codec
+from can_io.rx import DEFAULT_TIMEOUT_CYCLES, RxSupervisor
+from can_io.tx import CyclicTx
+from plant_sim.metrics import ShiftTrace
+from plant_sim.plant import MotorMode, Plant, PlantInputs, PlantOutputs
+
+PLAYABLE_NODES: tuple[str, ...] = ("SAC", "INV", "TSM", "VCU")
+COMMAND_MESSAGES = ("TCU_ShiftCmd", "TCU_MotorCmd")
+MONITORED_MESSAGES = ("TCU_Status",)
+
+# SAC_Status.ActuatorState and INV_Status.InverterState values (the DBC value tables)
+ACTUATOR_INIT, ACTUATOR_READY, ACTUATOR_ACTIVE, ACTUATOR_SAFE_STOP = 0, 1, 2, 3
+INVERTER_INIT, INVERTER_READY, INVERTER_TORQUE, INVERTER_SPEED = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class ShiftEvent:
+    """The driver (VCU) requests ``gear`` (1 or 2) from ``at_s`` (s) on."""
+
+    at_s: float
+    gear: int
+
+
+@dataclass(frozen=True)
+class DriveScenario:
+    """What the VCU does: a constant driver torque demand and a list of shift requests."""
+
+    driver_torque_nm: float = 60.0
+    shifts: tuple[ShiftEvent, ...] = ()
+
+    def request_at(self, time_s: float) -> int:
+        """The ShiftRequest in force at ``time_s``: the last event's gear, 0 before any."""
+        gear = 0
+        for event in self.shifts:
+            if event.at_s <= time_s:
+                gear = event.gear
+        return gear
+
+
+@dataclass
+class TraceRecorder:
+    """Plant outputs sampled once per node tick, for the shift metrics."""
+
+    rows: list[PlantOutputs] = field(default_factory=list)
+
+    def append(self, outputs: PlantOutputs) -> None:
+        self.rows.append(outputs)
+
+    def trace(self, start_s: float = -np.inf, end_s: float = np.inf) -> ShiftTrace:
+        selected = [row for row in self.rows if start_s <= row.time_s <= end_s]
+        return ShiftTrace.from_outputs(selected)
+
+
+class PlantNodes:
+    """The plant behind the SAC, INV, TSM and VCU nodes of the DBC."""
+
+    def __init__(
+        self,
+        codec: Codec,
+        plant: Plant,
+        scenario: DriveScenario,
+        *,
+        nodes: Sequence[str] = PLAYABLE_NODES,
+        record: bool = True,
+    ) -> None:
+        unknown = [n for n in nodes if n not in PLAYABLE_NODES]
+        if unknown:
+            raise ValueError(
+                f"plant nodes: cannot play {', '.join(unknown)} "
+                f"(playable: {', '.join(PLAYABLE_NODES)})"
+            )
+        if not nodes:
+            raise ValueError("plant nodes: play at least one node")
+        self.codec = codec
+        self.plant = plant
+        self.scenario = scenario
+        self.nodes = tuple(nodes)
+        self.rx = RxSupervisor(codec, COMMAND_MESSAGES + MONITORED_MESSAGES)
+        self.command_timeout_s = self.rx_timeout_s("TCU_ShiftCmd")
+        tx_names = [name for node in self.nodes for name in codec.messages_sent_by(node)]
+        cyclic = [name for name in tx_names if codec.message(name).cycle_time_s is not None]
+        self.tx = CyclicTx(codec, [n for n in cyclic if not n.startswith("SIM_")])
+        self.recorder = TraceRecorder() if record else None
+        self._last_time_s: float | None = None
+        self._actuator_commanded = False
+        self._inverter_commanded = False
+        self.last_outputs = plant.outputs()
+        self.last_inputs = PlantInputs()
+        self.actuator_state = ACTUATOR_INIT
+        self.inverter_state = INVERTER_INIT
+        self.safe_stop_events = 0
+
+    def rx_timeout_s(self, message_name: str) -> float:
+        """RX timeout the supervision applies to ``message_name`` (s)."""
+        cycle_s = self.codec.message(message_name).cycle_time_s
+        return float("inf") if cycle_s is None else DEFAULT_TIMEOUT_CYCLES * cycle_s
+
+    # ----------------------------------------------------------------- the cycle
+    def receive(self, frames: Iterable[can.Message], now_s: float) -> None:
+        for frame in frames:
+            self.rx.process(frame, now_s)
+
+    def tick(self, now_s: float) -> list[can.Message]:
+        """Decode commands, advance the plant to ``now_s`` and return the frames due."""
+        dt_s = 0.0 if self._last_time_s is None else now_s - self._last_time_s
+        self._last_time_s = now_s
+        self.rx.update(now_s)
+        inputs = self._commands()
+        self.last_inputs = inputs
+        if dt_s > 0.0:
+            outputs = self.plant.step(inputs, dt_s)
+        else:
+            self.plant.apply_inputs(inputs)
+            outputs = self.plant.outputs()
+        self.last_outputs = outputs
+        if self.recorder is not None:
+            self.recorder.append(outputs)
+        self._set_values(outputs, now_s)
+        return self.tx.due(now_s)
+
+    def tcu_status(self) -> dict[str, float | int] | None:
+        """Last valid TCU_Status values (phase, gears, fault code), or None."""
+        if not self.rx.valid("TCU_Status"):
+            return None
+        return self.rx.values("TCU_Status")
+
+    # ----------------------------------------------------------------- mapping
+    def _commands(self) -> PlantInputs:
+        shift_ok = self.rx.valid("TCU_ShiftCmd")
+        motor_ok = self.rx.valid("TCU_MotorCmd")
+        if shift_ok:
+            self._actuator_commanded = True
+            shift = self.rx.values("TCU_ShiftCmd")
+            enable = bool(shift["ShiftActuatorEnable"])
+            force_n = float(shift["ShiftForceRequest_N"]) if enable else 0.0
+            self.actuator_state = ACTUATOR_ACTIVE if enable else ACTUATOR_READY
+        else:
+            # the safety contract: no valid command → no force
+            enable, force_n = False, 0.0
+            if self._actuator_commanded and self.actuator_state != ACTUATOR_SAFE_STOP:
+                self.safe_stop_events += 1
+            self.actuator_state = ACTUATOR_SAFE_STOP if self._actuator_commanded else ACTUATOR_INIT
+        if motor_ok:
+            self._inverter_commanded = True
+            motor = self.rx.values("TCU_MotorCmd")
+            mode = int(motor["MotorModeRequest"])
+            if mode not in (MotorMode.OFF, MotorMode.TORQUE, MotorMode.SPEED):
+                mode = MotorMode.OFF
+            torque_nm = float(motor["MotorTorqueRequest_Nm"])
+            speed_rad_s = float(motor["MotorSpeedRequest_rad_s"])
+            self.inverter_state = {
+                MotorMode.OFF: INVERTER_READY,
+                MotorMode.TORQUE: INVERTER_TORQUE,
+                MotorMode.SPEED: INVERTER_SPEED,
+            }[MotorMode(mode)]
+        else:
+            mode, torque_nm, speed_rad_s = MotorMode.OFF, 0.0, 0.0
+            self.inverter_state = INVERTER_READY if self._inverter_commanded else INVERTER_INIT
+        return PlantInputs(
+            shift_force_request_n=force_n,
+            shift_actuator_enable=enable,
+            motor_mode=int(mode),
+            motor_torque_request_nm=torque_nm,
+            motor_speed_request_rad_s=speed_rad_s,
+        )
+
+    def _set_values(self, outputs: PlantOutputs, now_s: float) -> None:
+        tx = self.tx
+        if "SAC" in self.nodes:
+            tx.set_values(
+                "SAC_Status",
+                {
+                    "ActuatorState": self.actuator_state,
+                    "SleevePosition_m": outputs.sleeve_position_m,
+                    "SleeveVelocity_m_s": outputs.sleeve_velocity_m_s,
+                    "ShiftForceActual_N": outputs.shift_force_actual_n,
+                },
+            )
+        if "INV" in self.nodes:
+            tx.set_values(
+                "INV_Status",
+                {
+                    "InverterState": self.inverter_state,
+                    "MotorSpeed_rad_s": outputs.motor_speed_rad_s,
+                    "MotorTorque_Nm": outputs.motor_torque_nm,
+                },
+            )
+        if "TSM" in self.nodes:
+            tx.set_values(
+                "TSM_Speeds", {"OutputShaftSpeed_rad_s": outputs.output_shaft_speed_rad_s}
+            )
+        if "VCU" in self.nodes:
+            tx.set_values(
+                "VCU_Request",
+                {
+                    "ShiftRequest": self.scenario.request_at(now_s),
+                    "DriverTorqueDemand_Nm": self.scenario.driver_torque_nm,
+                },
+            )
+            tx.set_values(
+                "VCU_Vehicle",
+                {
+                    "VehicleSpeed_m_s": outputs.vehicle_speed_m_s,
+                    "VehicleAccel_m_s2": outputs.vehicle_accel_m_s2,
+                },
+            )

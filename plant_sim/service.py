@@ -1,0 +1,454 @@
+"""The plant service: :class:`~plant_sim.nodes.PlantNodes` on the configured buses, in real time
+or in lockstep with the TCU (see :mod:`can_io.lockstep`).
+
+Configuration is one TOML file:
+
+.. code-block:: toml
+
+    [can.act]                 # python-can keys, as for the TCU
+    interface = "socketcan"
+    channel = "vcan0"
+    [service]
+    time_mode = "lockstep"    # or "realtime"
+    duration_s = 1.5
+    nodes = ["SAC", "INV", "TSM", "VCU"]   # leave one out to let a real ECU play it
+    log = "plant.log"         # candump -L log of what the plant sends and receives
+    kpi_out = "kpis.json"     # shift KPIs from the plant's own trace, written at the end
+    params = "my-plant.toml"  # plant parameters (default: the shipped set)
+    [scenario]
+    synchronizer = "spring"   # or "cone"
+    initial_gear = 1
+    vehicle_speed_m_s = 8.0
+    driver_torque_nm = 60.0
+    shifts = [{ at_s = 0.1, gear = 2 }]
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import time
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import can
+
+from can_io.bus import (
+    BusConfig,
+    BusesConfig,
+    FrameRouter,
+    distinct_buses,
+    open_buses,
+    receive_pending,
+    shutdown_buses,
+)
+from can_io.codec import Codec
+from can_io.lockstep import LockstepConfig, LockstepPort
+from can_io.trafficlog import TrafficLog
+from plant_sim.driver import metric_config
+from plant_sim.metrics import ShiftMetrics, compute_metrics
+from plant_sim.nodes import PLAYABLE_NODES, DriveScenario, PlantNodes, ShiftEvent
+from plant_sim.params import ParameterError, PlantParams, load_params
+from plant_sim.plant import Plant
+
+TIME_MODES = ("realtime", "lockstep")
+TICK_S = 0.001
+"""The plant nodes' tick: the fastest DBC cycle (1 ms, TCU_ShiftCmd/SAC_Status)."""
+
+
+class PlantServiceConfigError(ValueError):
+    """A plant service configuration value is wrong; the text names the key (one line)."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Initial conditions of the plant and what the driver (VCU) does."""
+
+    synchronizer: str = "spring"
+    initial_gear: int = 1
+    vehicle_speed_m_s: float = 8.0
+    driver_torque_nm: float = 60.0
+    shifts: tuple[ShiftEvent, ...] = (ShiftEvent(0.1, 2),)
+
+    def __post_init__(self) -> None:
+        if self.synchronizer not in ("spring", "cone"):
+            raise PlantServiceConfigError(
+                f"scenario.synchronizer: {self.synchronizer!r} unknown (allowed: spring, cone)"
+            )
+        if self.initial_gear not in (1, 2):
+            raise PlantServiceConfigError(
+                f"scenario.initial_gear: must be 1 or 2, got {self.initial_gear!r}"
+            )
+        if not (math.isfinite(self.vehicle_speed_m_s) and 0.5 <= self.vehicle_speed_m_s <= 60):
+            raise PlantServiceConfigError(
+                "scenario.vehicle_speed_m_s: must be in [0.5, 60] m/s, "
+                f"got {self.vehicle_speed_m_s}"
+            )
+        if not (math.isfinite(self.driver_torque_nm) and abs(self.driver_torque_nm) <= 300):
+            raise PlantServiceConfigError(
+                "scenario.driver_torque_nm: must be in [-300, 300] N·m, "
+                f"got {self.driver_torque_nm}"
+            )
+        for event in self.shifts:
+            if event.gear not in (1, 2) or not (math.isfinite(event.at_s) and event.at_s >= 0):
+                raise PlantServiceConfigError(
+                    f"scenario.shifts: each needs at_s >= 0 and gear 1 or 2, got {event}"
+                )
+
+    def drive(self) -> DriveScenario:
+        return DriveScenario(self.driver_torque_nm, self.shifts)
+
+
+@dataclass(frozen=True)
+class PlantServiceConfig:
+    buses: BusesConfig = field(default_factory=BusesConfig)
+    time_mode: str = "realtime"
+    duration_s: float | None = None
+    nodes: tuple[str, ...] = PLAYABLE_NODES
+    log_path: Path | None = None
+    log_channel: str = "vcan0"
+    kpi_path: Path | None = None
+    params: PlantParams = field(default_factory=load_params)
+    scenario: Scenario = field(default_factory=Scenario)
+    lockstep: LockstepConfig = field(default_factory=lambda: LockstepConfig(("TCU",)))
+
+    def __post_init__(self) -> None:
+        if self.time_mode not in TIME_MODES:
+            raise PlantServiceConfigError(
+                f"service.time_mode: {self.time_mode!r} unknown (allowed: {', '.join(TIME_MODES)})"
+            )
+        if self.duration_s is not None and not (
+            math.isfinite(self.duration_s) and self.duration_s > 0
+        ):
+            raise PlantServiceConfigError(
+                f"service.duration_s: must be > 0 s, got {self.duration_s}"
+            )
+        unknown = [n for n in self.nodes if n not in PLAYABLE_NODES]
+        if unknown or not self.nodes:
+            raise PlantServiceConfigError(
+                f"service.nodes: {list(self.nodes)} (choose from {', '.join(PLAYABLE_NODES)})"
+            )
+
+
+_SERVICE_KEYS: dict[str, type | tuple[type, ...]] = {
+    "time_mode": str,
+    "duration_s": (int, float),
+    "nodes": list,
+    "log": str,
+    "log_channel": str,
+    "kpi_out": str,
+    "params": str,
+    "lockstep_startup_timeout_s": (int, float),
+    "lockstep_peer_timeout_s": (int, float),
+}
+_SCENARIO_KEYS: dict[str, type | tuple[type, ...]] = {
+    "synchronizer": str,
+    "initial_gear": int,
+    "vehicle_speed_m_s": (int, float),
+    "driver_torque_nm": (int, float),
+    "shifts": list,
+}
+
+
+def _check_keys(table: Mapping[str, Any], known: Mapping[str, Any], where: str) -> None:
+    for key, value in table.items():
+        expected = known.get(key)
+        if expected is None:
+            raise PlantServiceConfigError(
+                f"{where}.{key}: unknown key (known: {', '.join(sorted(known))})"
+            )
+        if isinstance(value, bool) or not isinstance(value, expected):
+            raise PlantServiceConfigError(f"{where}.{key}: wrong type {type(value).__name__}")
+
+
+def scenario_from_mapping(table: Mapping[str, Any]) -> Scenario:
+    _check_keys(table, _SCENARIO_KEYS, "scenario")
+    shifts: list[ShiftEvent] = []
+    for index, item in enumerate(table.get("shifts", [{"at_s": 0.1, "gear": 2}])):
+        if not isinstance(item, Mapping) or set(item) != {"at_s", "gear"}:
+            raise PlantServiceConfigError(
+                f"scenario.shifts[{index}]: needs exactly the keys at_s and gear"
+            )
+        shifts.append(ShiftEvent(float(item["at_s"]), int(item["gear"])))
+    defaults = Scenario()
+    return Scenario(
+        synchronizer=str(table.get("synchronizer", defaults.synchronizer)),
+        initial_gear=int(table.get("initial_gear", defaults.initial_gear)),
+        vehicle_speed_m_s=float(table.get("vehicle_speed_m_s", defaults.vehicle_speed_m_s)),
+        driver_torque_nm=float(table.get("driver_torque_nm", defaults.driver_torque_nm)),
+        shifts=tuple(sorted(shifts, key=lambda e: e.at_s)),
+    )
+
+
+def plant_service_config_from_mapping(document: Mapping[str, Any]) -> PlantServiceConfig:
+    table = dict(document)
+    unknown = sorted(set(table) - {"can", "service", "scenario"})
+    if unknown:
+        raise PlantServiceConfigError(
+            f"{unknown[0]}: unknown section (known: can, service, scenario)"
+        )
+    service = table.get("service", {})
+    _check_keys(service, _SERVICE_KEYS, "service")
+    try:
+        buses = BusesConfig.from_mapping(table.get("can", {}))
+    except Exception as exc:  # BusOpenError: one line naming the key
+        raise PlantServiceConfigError(str(exc).replace("buses", "can", 1)) from None
+    try:
+        params = load_params(service.get("params"))
+    except ParameterError as exc:
+        raise PlantServiceConfigError(f"service.params: {exc}") from None
+    try:
+        lockstep = LockstepConfig(
+            ("TCU",),
+            startup_timeout_s=float(service.get("lockstep_startup_timeout_s", 30.0)),
+            peer_timeout_s=float(service.get("lockstep_peer_timeout_s", 5.0)),
+        )
+    except ValueError as exc:
+        raise PlantServiceConfigError(
+            str(exc).replace("lockstep.", "service.lockstep_", 1)
+        ) from None
+    duration = service.get("duration_s")
+    return PlantServiceConfig(
+        buses=buses,
+        time_mode=str(service.get("time_mode", "realtime")),
+        duration_s=None if duration is None else float(duration),
+        nodes=tuple(str(n) for n in service.get("nodes", PLAYABLE_NODES)),
+        log_path=Path(service["log"]) if "log" in service else None,
+        log_channel=str(service.get("log_channel", "vcan0")),
+        kpi_path=Path(service["kpi_out"]) if "kpi_out" in service else None,
+        params=params,
+        scenario=scenario_from_mapping(table.get("scenario", {})),
+        lockstep=lockstep,
+    )
+
+
+def load_plant_service_config(path: str | Path | None) -> PlantServiceConfig:
+    if path is None:
+        return PlantServiceConfig()
+    try:
+        with open(path, "rb") as handle:
+            document = tomllib.load(handle)
+    except OSError as exc:
+        raise PlantServiceConfigError(f"cannot read config file {path}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise PlantServiceConfigError(f"config file {path}: TOML syntax error: {exc}") from None
+    return plant_service_config_from_mapping(document)
+
+
+def with_bus_overrides(
+    config: PlantServiceConfig,
+    interface: str | None = None,
+    channel: str | None = None,
+    bitrate: int | None = None,
+) -> PlantServiceConfig:
+    """Apply ``--interface/--channel/--bitrate`` to both logical buses (command-line wins)."""
+    if interface is None and channel is None and bitrate is None:
+        return config
+
+    def patch(bus: BusConfig) -> BusConfig:
+        return replace(
+            bus,
+            interface=interface or bus.interface,
+            channel=channel or bus.channel,
+            bitrate=bitrate or bus.bitrate,
+        )
+
+    act, pt = patch(config.buses.act), patch(config.buses.pt)
+    if channel is not None or interface is not None:
+        pt = replace(pt, channel=act.channel, interface=act.interface)
+    return replace(config, buses=BusesConfig(act=act, pt=pt))
+
+
+@dataclass(frozen=True)
+class ShiftResult:
+    """One shift the driver requested, as the plant saw it."""
+
+    requested_at_s: float
+    target_gear: int
+    metrics: ShiftMetrics
+
+
+class PlantService:
+    """The plant nodes on their buses. Fails loudly at construction; never raises in the loop."""
+
+    def __init__(self, config: PlantServiceConfig, *, codec: Codec | None = None) -> None:
+        self.config = config
+        self.codec = codec or Codec()
+        scenario = config.scenario
+        self.plant = Plant(
+            config.params,
+            synchronizer=scenario.synchronizer,
+            initial_gear=scenario.initial_gear,
+            vehicle_speed_m_s=scenario.vehicle_speed_m_s,
+            motor_torque_nm=scenario.driver_torque_nm,
+        )
+        self.nodes = PlantNodes(self.codec, self.plant, scenario.drive(), nodes=config.nodes)
+        self.buses = open_buses(config.buses)
+        try:
+            self.router = FrameRouter(self.codec, self.buses)
+            self.log = (
+                TrafficLog(config.log_path, default_channel=config.log_channel)
+                if config.log_path is not None
+                else None
+            )
+        except Exception:
+            shutdown_buses(self.buses)
+            raise
+        self.port: LockstepPort | None = None
+        if config.time_mode == "lockstep":
+            self.port = LockstepPort(self.codec, list(config.nodes), self.buses, config.lockstep)
+        self._tick_index = 0
+        self._stopped = False
+        self.overruns = 0
+
+    @property
+    def now_s(self) -> float:
+        return self._tick_index * TICK_S
+
+    def start(self) -> None:
+        if self.port is not None:
+            self.port.announce()
+
+    def _tick(self, frames: list[can.Message], now_s: float) -> None:
+        if self.log is not None:
+            for frame in frames:
+                self._log(frame, now_s)
+        self.nodes.receive(frames, now_s)
+        out = self.nodes.tick(now_s)
+        if self.port is not None:
+            for frame in out:
+                frame.timestamp = now_s
+        self.router.send(out)
+        if self.log is not None:
+            for frame in out:
+                self._log(frame, now_s)
+
+    def _log(self, frame: can.Message, now_s: float) -> None:
+        assert self.log is not None
+        if self.port is not None:
+            frame = can.Message(
+                timestamp=now_s,
+                arbitration_id=frame.arbitration_id,
+                is_extended_id=frame.is_extended_id,
+                is_remote_frame=frame.is_remote_frame,
+                is_error_frame=frame.is_error_frame,
+                dlc=frame.dlc,
+                data=frame.data,
+            )
+        self.log.write(frame)
+
+    def lockstep_tick(self) -> None:
+        """One lockstep tick (see :mod:`can_io.lockstep`)."""
+        assert self.port is not None, "lockstep_tick needs time_mode = lockstep"
+        k = self._tick_index
+        frames = self.port.begin_tick(k)
+        self._tick(frames, k * TICK_S)
+        self.port.end_tick(k)
+        self._tick_index += 1
+
+    def realtime_tick(self, now_s: float) -> None:
+        frames: list[can.Message] = []
+        for bus in distinct_buses(self.buses):
+            frames.extend(receive_pending(bus))
+        self._tick(frames, now_s)
+        self._tick_index += 1
+
+    def run(self, duration_s: float | None = None) -> None:
+        """Run until the duration or SIGINT/SIGTERM."""
+        duration_s = duration_s if duration_s is not None else self.config.duration_s
+        ticks = None if duration_s is None else round(duration_s / TICK_S)
+        previous = _install_stop_handlers(self.request_stop)
+        try:
+            if self.port is not None:
+                self.start()
+                while not self._stopped and (ticks is None or self._tick_index < ticks):
+                    self.lockstep_tick()
+            else:
+                self._run_realtime(ticks)
+        finally:
+            _restore_handlers(previous)
+
+    def _run_realtime(self, ticks: int | None) -> None:
+        # absolute deadlines (no drift), coarse sleep then a short spin; a late tick is not
+        # repeated: the plant integrates the real elapsed time, so it stays in real time
+        start_ns = time.perf_counter_ns()
+        period_ns = round(TICK_S * 1e9)
+        k = 0
+        while not self._stopped and (ticks is None or k < ticks):
+            deadline_ns = start_ns + k * period_ns
+            remaining_ns = deadline_ns - time.perf_counter_ns()
+            if remaining_ns > 200_000:
+                time.sleep((remaining_ns - 200_000) / 1e9)
+            while time.perf_counter_ns() < deadline_ns:
+                pass
+            now_ns = time.perf_counter_ns()
+            self.realtime_tick((now_ns - start_ns) / 1e9)
+            k += 1
+            behind = (time.perf_counter_ns() - start_ns) // period_ns
+            if behind > k:
+                self.overruns += 1
+                k = int(behind)
+
+    def request_stop(self) -> None:
+        self._stopped = True
+
+    def shift_results(self) -> list[ShiftResult]:
+        """KPIs of every shift the driver requested, each from its request to the next one."""
+        recorder = self.nodes.recorder
+        if recorder is None or not recorder.rows:
+            return []
+        events = list(self.config.scenario.shifts)
+        results: list[ShiftResult] = []
+        end_of_run = recorder.rows[-1].time_s
+        for index, event in enumerate(events):
+            if event.at_s > end_of_run:
+                break
+            end_s = events[index + 1].at_s if index + 1 < len(events) else end_of_run
+            trace = recorder.trace(event.at_s, end_s)
+            if len(trace.time_s) < 10:
+                continue
+            metrics = compute_metrics(trace, event.gear, metric_config(self.config.params))
+            results.append(ShiftResult(event.at_s, event.gear, metrics))
+        return results
+
+    def write_kpis(self) -> None:
+        if self.config.kpi_path is None:
+            return
+        rows = [
+            {
+                "requested_at_s": r.requested_at_s,
+                "target_gear": r.target_gear,
+                **r.metrics.as_dict(),
+            }
+            for r in self.shift_results()
+        ]
+        self.config.kpi_path.parent.mkdir(parents=True, exist_ok=True)
+        self.config.kpi_path.write_text(json.dumps({"shifts": rows}, indent=2) + "\n")
+
+    def close(self) -> None:
+        if self.log is not None:
+            self.log.close()
+        shutdown_buses(self.buses)
+
+
+_Handler = Callable[[int, FrameType | None], Any] | int | None
+
+
+def _install_stop_handlers(stop: Callable[[], None]) -> dict[int, _Handler]:
+    previous: dict[int, _Handler] = {}
+    try:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            previous[signum] = signal.signal(signum, lambda _s, _f: stop())
+    except ValueError:  # not the main thread
+        pass
+    return previous
+
+
+def _restore_handlers(previous: dict[int, _Handler]) -> None:
+    for signum, handler in previous.items():
+        signal.signal(signum, handler if handler is not None else signal.SIG_DFL)

@@ -1,0 +1,236 @@
+"""The TCU as a CAN node: received frames → supervision → :class:`TcuCore` → frames to send.
+
+Pure with respect to time and I/O: the caller hands in the frames received and the current
+time (wall or simulated) and sends what comes back. The service (:mod:`tcu.service`) runs it
+from the fixed-rate scheduler in either time mode.
+
+Start-up: until every input message has been valid once, the node sends only its status and
+health messages — no shift or motor command frames at all ("no commands until inputs are
+valid"). From then on the command messages are sent every cycle; when inputs fail later the
+core itself commands the safe values (actuator disabled, motor off) on those frames.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+import can
+
+from can_io.codec import Codec
+from can_io.rx import RxSupervisor
+from can_io.tx import CyclicTx
+from tcu.config import TcuConfig
+from tcu.core import TcuCore
+from tcu.types import (
+    ActuatorState,
+    InverterState,
+    MotorMode,
+    ShiftPhase,
+    ShiftRequest,
+    TcuInputs,
+    TcuOutputs,
+)
+
+NODE_NAME = "TCU"
+COMMAND_MESSAGES = ("TCU_ShiftCmd", "TCU_MotorCmd")
+STATUS_MESSAGES = ("TCU_Status", "TCU_Health")
+INPUT_MESSAGES = ("SAC_Status", "INV_Status", "TSM_Speeds", "VCU_Request", "VCU_Vehicle")
+MANUAL_REQUEST_MESSAGE = "TESTER_ShiftRequest"
+
+# Which DBC node each input message comes from, for the "no valid inputs from ..." report.
+_INPUT_SENDER = {
+    "SAC_Status": "SAC",
+    "INV_Status": "INV",
+    "TSM_Speeds": "TSM",
+    "VCU_Request": "VCU",
+    "VCU_Vehicle": "VCU",
+}
+_ACTUATOR_STATES = {int(s): s for s in ActuatorState}
+_INVERTER_STATES = {int(s): s for s in InverterState}
+_SHIFT_REQUESTS = {int(s): s for s in ShiftRequest}
+
+
+@dataclass(frozen=True)
+class HealthFigures:
+    """Scheduler and bus health reported in TCU_Health."""
+
+    overruns: int = 0
+    worst_lateness_s: float = 0.0
+
+
+class TcuNode:
+    """One TCU: RX supervision, the core, cyclic TX. Construct once; :meth:`tick` each cycle."""
+
+    def __init__(
+        self,
+        codec: Codec,
+        config: TcuConfig,
+        *,
+        health: Callable[[], HealthFigures] | None = None,
+    ) -> None:
+        self.codec = codec
+        self.config = config
+        self.core = TcuCore(config)
+        self.rx = RxSupervisor(codec, INPUT_MESSAGES)
+        self.status_tx = CyclicTx(codec, STATUS_MESSAGES)
+        self.command_tx: CyclicTx | None = None
+        self._manual_id = codec.message(MANUAL_REQUEST_MESSAGE).frame_id
+        self._health = health or HealthFigures
+        self._last_time_s: float | None = None
+        self.manual_requests = 0
+        self.frames_sent = 0
+        self.last_outputs: TcuOutputs | None = None
+        self.last_inputs: TcuInputs | None = None
+        self.commands_started_s: float | None = None
+
+    # ----------------------------------------------------------------- the cycle
+    def receive(self, frames: Iterable[can.Message], now_s: float) -> None:
+        """Supervise received frames; a TESTER_ShiftRequest becomes a manual shift request."""
+        for frame in frames:
+            if (
+                frame.arbitration_id == self._manual_id
+                and not frame.is_extended_id
+                and not frame.is_error_frame
+                and not frame.is_remote_frame
+            ):
+                decoded = self.codec.decode(frame)
+                if decoded is not None:
+                    self.manual_requests += 1
+                    self.core.request_shift(int(decoded[1]["RequestedGear"]))
+                continue
+            self.rx.process(frame, now_s)
+
+    def tick(self, now_s: float) -> list[can.Message]:
+        """Run one control cycle at ``now_s`` (s); returns the frames due for sending."""
+        dt_s = (
+            self.config.scheduler.base_period_s
+            if self._last_time_s is None
+            else now_s - self._last_time_s
+        )
+        self._last_time_s = now_s
+        self.rx.update(now_s)
+        inputs = self._inputs(now_s)
+        outputs = self.core.step(inputs, dt_s)
+        self.last_inputs = inputs
+        self.last_outputs = outputs
+        if self.command_tx is None and not self.missing_inputs():
+            self.command_tx = CyclicTx(self.codec, COMMAND_MESSAGES, start_s=now_s)
+            self.commands_started_s = now_s
+        frames: list[can.Message] = []
+        if self.command_tx is not None:
+            self._set_command_values(outputs)
+            frames.extend(self.command_tx.due(now_s))
+        self._set_status_values(outputs)
+        frames.extend(self.status_tx.due(now_s))
+        self.frames_sent += len(frames)
+        return frames
+
+    def safe_stop_frames(self, now_s: float) -> list[can.Message]:
+        """One frame of each command message with the safe values (actuator off, motor off).
+
+        Sent once on a clean stop so that the actuator and inverter do not have to wait for
+        their command timeouts.
+        """
+        if self.command_tx is None:
+            return []
+        return [
+            self.codec.encode(
+                "TCU_ShiftCmd",
+                {"ShiftActuatorEnable": 0, "ShiftForceRequest_N": 0.0},
+                timestamp_s=now_s,
+            ),
+            self.codec.encode(
+                "TCU_MotorCmd",
+                {
+                    "MotorModeRequest": int(MotorMode.OFF),
+                    "MotorTorqueRequest_Nm": 0.0,
+                    "MotorSpeedRequest_rad_s": 0.0,
+                },
+                timestamp_s=now_s,
+            ),
+        ]
+
+    # ----------------------------------------------------------------- reporting
+    def missing_inputs(self) -> list[str]:
+        """Input messages not valid now, as ``"SAC (SAC_Status)"`` strings."""
+        return [
+            f"{_INPUT_SENDER[name]} ({name})" for name in INPUT_MESSAGES if not self.rx.valid(name)
+        ]
+
+    @property
+    def phase(self) -> ShiftPhase:
+        return self.core.phase
+
+    # ----------------------------------------------------------------- mapping
+    def _inputs(self, now_s: float) -> TcuInputs:
+        rx = self.rx
+        sac = rx.values("SAC_Status")
+        inv = rx.values("INV_Status")
+        tsm = rx.values("TSM_Speeds")
+        request = rx.values("VCU_Request")
+        vehicle = rx.values("VCU_Vehicle")
+        actuator_state = _ACTUATOR_STATES.get(int(sac["ActuatorState"]))
+        inverter_state = _INVERTER_STATES.get(int(inv["InverterState"]))
+        shift_request = _SHIFT_REQUESTS.get(int(request["ShiftRequest"]))
+        return TcuInputs(
+            time_s=now_s,
+            sleeve_position_m=float(sac["SleevePosition_m"]),
+            sleeve_velocity_m_s=float(sac["SleeveVelocity_m_s"]),
+            shift_force_actual_n=float(sac["ShiftForceActual_N"]),
+            actuator_state=actuator_state or ActuatorState.FAULT,
+            actuator_valid=rx.valid("SAC_Status") and actuator_state is not None,
+            motor_speed_rad_s=float(inv["MotorSpeed_rad_s"]),
+            motor_torque_nm=float(inv["MotorTorque_Nm"]),
+            inverter_state=inverter_state or InverterState.FAULT,
+            inverter_valid=rx.valid("INV_Status") and inverter_state is not None,
+            output_shaft_speed_rad_s=float(tsm["OutputShaftSpeed_rad_s"]),
+            speed_valid=rx.valid("TSM_Speeds"),
+            driver_torque_demand_nm=float(request["DriverTorqueDemand_Nm"]),
+            shift_request=shift_request or ShiftRequest.NONE,
+            vehicle_speed_m_s=float(vehicle["VehicleSpeed_m_s"]),
+            vehicle_accel_m_s2=float(vehicle["VehicleAccel_m_s2"]),
+            vehicle_valid=rx.valid("VCU_Request")
+            and rx.valid("VCU_Vehicle")
+            and shift_request is not None,
+        )
+
+    def _set_command_values(self, outputs: TcuOutputs) -> None:
+        assert self.command_tx is not None
+        self.command_tx.set_values(
+            "TCU_ShiftCmd",
+            {
+                "ShiftActuatorEnable": int(outputs.shift_actuator_enable),
+                "ShiftForceRequest_N": outputs.shift_force_request_n,
+            },
+        )
+        self.command_tx.set_values(
+            "TCU_MotorCmd",
+            {
+                "MotorModeRequest": int(outputs.motor_mode),
+                "MotorTorqueRequest_Nm": outputs.motor_torque_request_nm,
+                "MotorSpeedRequest_rad_s": outputs.motor_speed_request_rad_s,
+            },
+        )
+
+    def _set_status_values(self, outputs: TcuOutputs) -> None:
+        self.status_tx.set_values(
+            "TCU_Status",
+            {
+                "ShiftPhase": int(outputs.phase),
+                "CurrentGear": int(outputs.current_gear),
+                "TargetGear": int(outputs.target_gear),
+                "FaultCode": int(outputs.fault_code),
+                "ShiftCount": outputs.shift_count & 0xFFFF,
+            },
+        )
+        health = self._health()
+        self.status_tx.set_values(
+            "TCU_Health",
+            {
+                "SchedOverruns": min(health.overruns, 0xFFFF),
+                "SchedWorstLateness_s": health.worst_lateness_s,
+                "RxFaultCount": min(self.rx.total_faults(), 0xFFFF),
+                "TxCount": self.frames_sent & 0xFFFF,
+            },
+        )

@@ -1,0 +1,369 @@
+"""The TCU service: buses, the fixed-rate scheduler and :class:`~tcu.node.TcuNode`, in one of
+two time modes with the same code.
+
+* ``realtime``: a :class:`~tcu.clock.WallClock` drives the scheduler at the base period; each
+  control tick reads whatever frames have arrived, runs the node and sends what is due. This
+  is how the TCU runs against hardware or a free-running plant on a HIL rig.
+* ``lockstep``: a :class:`~tcu.clock.ManualClock` drives the same scheduler; before each tick
+  the :class:`~can_io.lockstep.LockstepPort` waits until every peer finished the previous tick
+  and hands over exactly the frames they sent in it. Simulated time advances one base period
+  per tick, so a run is reproducible bit for bit whatever the machine speed.
+
+Configuration is one TOML file: ``[can.act]``/``[can.pt]`` (python-can keys, see
+:class:`can_io.bus.BusConfig`), ``[service]`` (time mode, log, duration, lockstep timeouts) and
+the calibration sections of :class:`tcu.config.TcuConfig` (``[geometry]``, ``[strategy]``, ...).
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import can
+
+from can_io.bus import (
+    BusConfig,
+    BusesConfig,
+    FrameRouter,
+    distinct_buses,
+    open_buses,
+    receive_pending,
+    shutdown_buses,
+)
+from can_io.codec import Codec
+from can_io.lockstep import LockstepConfig, LockstepPort
+from can_io.trafficlog import TrafficLog
+from tcu.clock import NS_PER_S, Clock, ManualClock, WallClock, apply_realtime
+from tcu.config import TcuConfig, TcuConfigError, config_from_mapping
+from tcu.node import NODE_NAME, HealthFigures, TcuNode
+from tcu.scheduler import Scheduler
+from tcu.types import ShiftPhase
+
+TIME_MODES = ("realtime", "lockstep")
+LOCKSTEP_PEERS: tuple[str, ...] = ("SAC", "INV", "TSM", "VCU")
+"""The nodes a lockstep TCU waits for each tick (the simulated plant plays all four)."""
+
+
+class ServiceConfigError(ValueError):
+    """A service configuration value is wrong; the text names the key (one line)."""
+
+
+@dataclass(frozen=True)
+class ServiceConfig:
+    """How the TCU service runs. ``duration_s`` None: until SIGINT/SIGTERM."""
+
+    buses: BusesConfig = field(default_factory=BusesConfig)
+    time_mode: str = "realtime"
+    duration_s: float | None = None
+    log_path: Path | None = None
+    log_channel: str = "vcan0"
+    lockstep: LockstepConfig = field(default_factory=lambda: LockstepConfig(LOCKSTEP_PEERS))
+    calibration: TcuConfig = field(default_factory=TcuConfig)
+
+    def __post_init__(self) -> None:
+        if self.time_mode not in TIME_MODES:
+            raise ServiceConfigError(
+                f"service.time_mode: {self.time_mode!r} unknown (allowed: {', '.join(TIME_MODES)})"
+            )
+        if self.duration_s is not None and not (
+            math.isfinite(self.duration_s) and self.duration_s > 0
+        ):
+            raise ServiceConfigError(f"service.duration_s: must be > 0 s, got {self.duration_s}")
+
+
+_SERVICE_KEYS: dict[str, type | tuple[type, ...]] = {
+    "time_mode": str,
+    "duration_s": (int, float),
+    "log": str,
+    "log_channel": str,
+    "lockstep_startup_timeout_s": (int, float),
+    "lockstep_peer_timeout_s": (int, float),
+}
+
+
+def service_config_from_mapping(document: Mapping[str, Any]) -> ServiceConfig:
+    """Build from a parsed TOML document; raises :class:`ServiceConfigError` naming the key."""
+    table = dict(document)
+    can_table = table.pop("can", {})
+    service = table.pop("service", {})
+    if not isinstance(can_table, Mapping) or not isinstance(service, Mapping):
+        raise ServiceConfigError("[can] and [service] must be tables")
+    try:
+        buses = BusesConfig.from_mapping(can_table)
+    except ValueError as exc:
+        raise ServiceConfigError(f"can: {exc}") from None
+    except Exception as exc:  # BusOpenError is a RuntimeError: same one-line treatment
+        raise ServiceConfigError(str(exc).replace("buses", "can", 1)) from None
+    for key, value in service.items():
+        expected = _SERVICE_KEYS.get(key)
+        if expected is None:
+            raise ServiceConfigError(
+                f"service.{key}: unknown key (known: {', '.join(sorted(_SERVICE_KEYS))})"
+            )
+        if isinstance(value, bool) or not isinstance(value, expected):
+            raise ServiceConfigError(f"service.{key}: wrong type {type(value).__name__}")
+    try:
+        calibration = config_from_mapping(table)
+        lockstep = LockstepConfig(
+            LOCKSTEP_PEERS,
+            startup_timeout_s=float(service.get("lockstep_startup_timeout_s", 30.0)),
+            peer_timeout_s=float(service.get("lockstep_peer_timeout_s", 5.0)),
+        )
+    except TcuConfigError:
+        raise
+    except ValueError as exc:
+        raise ServiceConfigError(str(exc).replace("lockstep.", "service.lockstep_", 1)) from None
+    duration = service.get("duration_s")
+    log = service.get("log")
+    return ServiceConfig(
+        buses=buses,
+        time_mode=str(service.get("time_mode", "realtime")),
+        duration_s=None if duration is None else float(duration),
+        log_path=None if log is None else Path(log),
+        log_channel=str(service.get("log_channel", "vcan0")),
+        lockstep=lockstep,
+        calibration=calibration,
+    )
+
+
+def load_service_config(path: str | Path | None) -> ServiceConfig:
+    """Load the service configuration; ``None`` gives the defaults (virtual bus, realtime)."""
+    if path is None:
+        return ServiceConfig()
+    try:
+        with open(path, "rb") as handle:
+            document = tomllib.load(handle)
+    except OSError as exc:
+        raise ServiceConfigError(f"cannot read config file {path}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ServiceConfigError(f"config file {path}: TOML syntax error: {exc}") from None
+    return service_config_from_mapping(document)
+
+
+def with_bus_overrides(
+    config: ServiceConfig,
+    interface: str | None = None,
+    channel: str | None = None,
+    bitrate: int | None = None,
+) -> ServiceConfig:
+    """Apply ``--interface/--channel/--bitrate`` to both logical buses (command-line wins)."""
+    if interface is None and channel is None and bitrate is None:
+        return config
+
+    def patch(bus: BusConfig) -> BusConfig:
+        return replace(
+            bus,
+            interface=interface or bus.interface,
+            channel=channel or bus.channel,
+            bitrate=bitrate or bus.bitrate,
+        )
+
+    act, pt = patch(config.buses.act), patch(config.buses.pt)
+    if channel is not None or interface is not None:
+        pt = replace(pt, channel=act.channel, interface=act.interface)
+    return replace(config, buses=BusesConfig(act=act, pt=pt))
+
+
+@dataclass
+class PhaseChange:
+    """The TCU entered ``phase`` at ``time_s`` (service time, s)."""
+
+    time_s: float
+    phase: ShiftPhase
+
+
+class TcuService:
+    """Owns the buses, the log, the scheduler and the node. Fails loudly at construction
+    (bad bus, unwritable log); never raises from inside the loop."""
+
+    def __init__(
+        self,
+        config: ServiceConfig,
+        *,
+        codec: Codec | None = None,
+        on_phase: Callable[[PhaseChange], None] | None = None,
+        on_report: Callable[[TcuService], None] | None = None,
+        report_period_s: float = 1.0,
+    ) -> None:
+        self.config = config
+        self.codec = codec or Codec()
+        calibration = config.calibration
+        self.base_period_s = calibration.scheduler.base_period_s
+        self.clock: Clock
+        if config.time_mode == "lockstep":
+            self.clock = ManualClock()
+        else:
+            self.clock = WallClock(calibration.scheduler.spin_window_s)
+        self.scheduler = Scheduler(
+            self.clock,
+            self.base_period_s,
+            overrun_policy=calibration.scheduler.overrun_policy,
+            stats_window=calibration.scheduler.stats_window,
+        )
+        self.node = TcuNode(self.codec, calibration, health=self._health)
+        self.buses = open_buses(config.buses)
+        try:
+            self.router = FrameRouter(self.codec, self.buses)
+            self.log = (
+                TrafficLog(config.log_path, default_channel=config.log_channel)
+                if config.log_path is not None
+                else None
+            )
+        except Exception:
+            shutdown_buses(self.buses)
+            raise
+        self.port: LockstepPort | None = None
+        if config.time_mode == "lockstep":
+            self.port = LockstepPort(
+                self.codec,
+                [NODE_NAME],
+                self.buses,
+                config.lockstep,
+                on_peer_lost=self._peer_lost,
+            )
+        self.on_phase = on_phase
+        self.phase_changes: list[PhaseChange] = []
+        self.lost_peers: list[str] = []
+        self._pending: list[can.Message] = []
+        self._anchor_ns: int | None = None
+        self._tick_index = 0
+        self._stopped = False
+        self.scheduler.add_task("control", self.base_period_s, self._control_task)
+        self.on_report = on_report
+        if on_report is not None:
+            self.scheduler.add_task("report", report_period_s, lambda _ns: on_report(self))
+
+    # ----------------------------------------------------------------- time
+    def now_s(self) -> float:
+        """Service time (s) since the first tick."""
+        if self._anchor_ns is None:
+            return 0.0
+        return (self.clock.now_ns() - self._anchor_ns) / NS_PER_S
+
+    def _health(self) -> HealthFigures:
+        return HealthFigures(
+            overruns=self.scheduler.overruns,
+            worst_lateness_s=self.scheduler.lateness_max_ns / NS_PER_S,
+        )
+
+    def _peer_lost(self, name: str) -> None:
+        self.lost_peers.append(name)
+
+    # ----------------------------------------------------------------- the tick
+    def _control_task(self, deadline_ns: int) -> None:
+        if self._anchor_ns is None:
+            self._anchor_ns = deadline_ns
+        now_s = (deadline_ns - self._anchor_ns) / NS_PER_S
+        if self.port is None:
+            frames: list[can.Message] = []
+            for bus in distinct_buses(self.buses):
+                frames.extend(receive_pending(bus))
+        else:
+            frames, self._pending = self._pending, []
+        if self.log is not None:
+            for frame in frames:
+                self._log(frame, now_s)
+        self.node.receive(frames, now_s)
+        out = self.node.tick(now_s)
+        for frame in out:
+            frame.timestamp = now_s if self.port is not None else frame.timestamp
+        self.router.send(out)
+        if self.log is not None:
+            for frame in out:
+                self._log(frame, now_s)
+        phase = self.node.phase
+        if not self.phase_changes or self.phase_changes[-1].phase is not phase:
+            change = PhaseChange(now_s, phase)
+            self.phase_changes.append(change)
+            if self.on_phase is not None:
+                self.on_phase(change)
+
+    def _log(self, frame: can.Message, now_s: float) -> None:
+        assert self.log is not None
+        if self.port is not None:
+            # lockstep: simulated time stamps, so two runs give identical logs
+            frame = can.Message(
+                timestamp=now_s,
+                arbitration_id=frame.arbitration_id,
+                is_extended_id=frame.is_extended_id,
+                is_remote_frame=frame.is_remote_frame,
+                is_error_frame=frame.is_error_frame,
+                dlc=frame.dlc,
+                data=frame.data,
+            )
+        self.log.write(frame)
+
+    def start(self) -> None:
+        """Announce this node to its lockstep peers (no-op in real time)."""
+        if self.port is not None:
+            self.port.announce()
+
+    def lockstep_tick(self) -> None:
+        """One lockstep tick: wait for the peers' previous tick, run, tell the peers."""
+        assert self.port is not None, "lockstep_tick needs time_mode = lockstep"
+        k = self._tick_index
+        self._pending = self.port.begin_tick(k)
+        self.scheduler.run_tick()
+        self.port.end_tick(k)
+        self._tick_index += 1
+
+    # ----------------------------------------------------------------- running
+    def run(self, duration_s: float | None = None) -> None:
+        """Run until ``duration_s`` (or the configured duration) or SIGINT/SIGTERM."""
+        duration_s = duration_s if duration_s is not None else self.config.duration_s
+        previous = _install_stop_handlers(self.request_stop)
+        try:
+            if self.port is None:
+                sched = self.config.calibration.scheduler
+                self.realtime_report = apply_realtime(
+                    sched.realtime_priority, sched.cpu_affinity, sched.gc_freeze
+                )
+                self.scheduler.run(duration_s=duration_s)
+            else:
+                self.start()
+                ticks = None if duration_s is None else round(duration_s / self.base_period_s)
+                while not self._stopped and (ticks is None or self._tick_index < ticks):
+                    self.lockstep_tick()
+        finally:
+            _restore_handlers(previous)
+
+    def request_stop(self) -> None:
+        """Ask the loop to end after the current tick (signal-safe)."""
+        self._stopped = True
+        self.scheduler.stop()
+
+    def close(self) -> None:
+        """Send the safe command frames once, flush the log, release the buses."""
+        now_s = self.now_s()
+        safe = self.node.safe_stop_frames(now_s)
+        self.router.send(safe)
+        if self.log is not None:
+            for frame in safe:
+                self._log(frame, now_s)
+            self.log.close()
+        shutdown_buses(self.buses)
+
+
+_Handler = Callable[[int, FrameType | None], Any] | int | None
+
+
+def _install_stop_handlers(stop: Callable[[], None]) -> dict[int, _Handler]:
+    """SIGINT/SIGTERM end the loop cleanly; only possible from the main thread."""
+    previous: dict[int, _Handler] = {}
+    try:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            previous[signum] = signal.signal(signum, lambda _s, _f: stop())
+    except ValueError:  # not the main thread (tests, the in-process demo's threads)
+        pass
+    return previous
+
+
+def _restore_handlers(previous: dict[int, _Handler]) -> None:
+    for signum, handler in previous.items():
+        signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
