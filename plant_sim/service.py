@@ -5,7 +5,7 @@ Configuration is one TOML file:
 
 .. code-block:: toml
 
-    [can.act]                 # python-can keys, as for the TCU
+    [buses.act]               # python-can keys, as for the TCU
     interface = "socketcan"
     channel = "vcan0"
     [service]
@@ -187,17 +187,17 @@ def scenario_from_mapping(table: Mapping[str, Any]) -> Scenario:
 
 def plant_service_config_from_mapping(document: Mapping[str, Any]) -> PlantServiceConfig:
     table = dict(document)
-    unknown = sorted(set(table) - {"can", "service", "scenario"})
+    unknown = sorted(set(table) - {"buses", "service", "scenario"})
     if unknown:
         raise PlantServiceConfigError(
-            f"{unknown[0]}: unknown section (known: can, service, scenario)"
+            f"{unknown[0]}: unknown section (known: buses, service, scenario)"
         )
     service = table.get("service", {})
     _check_keys(service, _SERVICE_KEYS, "service")
     try:
-        buses = BusesConfig.from_mapping(table.get("can", {}))
+        buses = BusesConfig.from_mapping(table.get("buses", {}))
     except Exception as exc:  # BusOpenError: one line naming the key
-        raise PlantServiceConfigError(str(exc).replace("buses", "can", 1)) from None
+        raise PlantServiceConfigError(str(exc)) from None
     try:
         params = load_params(service.get("params"))
     except ParameterError as exc:

@@ -9,7 +9,7 @@ two time modes with the same code.
   and hands over exactly the frames they sent in it. Simulated time advances one base period
   per tick, so a run is reproducible bit for bit whatever the machine speed.
 
-Configuration is one TOML file: ``[can.act]``/``[can.pt]`` (python-can keys, see
+Configuration is one TOML file: ``[buses.act]``/``[buses.pt]`` (python-can keys, see
 :class:`can_io.bus.BusConfig`), ``[service]`` (time mode, log, duration, lockstep timeouts) and
 the calibration sections of :class:`tcu.config.TcuConfig` (``[geometry]``, ``[strategy]``, ...).
 """
@@ -90,16 +90,14 @@ _SERVICE_KEYS: dict[str, type | tuple[type, ...]] = {
 def service_config_from_mapping(document: Mapping[str, Any]) -> ServiceConfig:
     """Build from a parsed TOML document; raises :class:`ServiceConfigError` naming the key."""
     table = dict(document)
-    can_table = table.pop("can", {})
+    buses_table = table.pop("buses", {})
     service = table.pop("service", {})
-    if not isinstance(can_table, Mapping) or not isinstance(service, Mapping):
-        raise ServiceConfigError("[can] and [service] must be tables")
+    if not isinstance(buses_table, Mapping) or not isinstance(service, Mapping):
+        raise ServiceConfigError("[buses] and [service] must be tables")
     try:
-        buses = BusesConfig.from_mapping(can_table)
-    except ValueError as exc:
-        raise ServiceConfigError(f"can: {exc}") from None
-    except Exception as exc:  # BusOpenError is a RuntimeError: same one-line treatment
-        raise ServiceConfigError(str(exc).replace("buses", "can", 1)) from None
+        buses = BusesConfig.from_mapping(buses_table)
+    except Exception as exc:  # BusOpenError (a RuntimeError): one line naming the key
+        raise ServiceConfigError(str(exc)) from None
     for key, value in service.items():
         expected = _SERVICE_KEYS.get(key)
         if expected is None:

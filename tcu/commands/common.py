@@ -11,7 +11,7 @@ def add_bus_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--config",
         type=Path,
-        help="service TOML: [can.act]/[can.pt] buses, [service] and the calibration "
+        help="service TOML: [buses.act]/[buses.pt], [service] and the calibration "
         "sections (see deploy/config/)",
     )
     parser.add_argument(
