@@ -7,8 +7,11 @@ Lateness definitions:
   overshoot, the most favourable reading for it. Its drift against the absolute grid (what a
   1 ms CAN schedule would see) is printed separately.
 
-Usage: .venv/bin/python benchmarks/scheduler_lateness.py [--seconds 10] [--spin-us 200]
-       [--fifo 50] [--cpu 1] [--gc-freeze]
+The three loops run interleaved in ``--chunks`` slices (default 10 slices of 1 s each) so that
+they see the same background load on a shared machine.
+
+Usage: .venv/bin/python benchmarks/scheduler_lateness.py [--seconds 10] [--chunks 10]
+       [--spin-us 200] [--fifo 50] [--cpu 1] [--gc-freeze]
 """
 
 from __future__ import annotations
@@ -72,6 +75,7 @@ def sleep_only(seconds: float) -> list[int]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="per loop (default 10)")
+    parser.add_argument("--chunks", type=int, default=10, help="interleaved slices")
     parser.add_argument("--spin-us", type=float, default=200.0, help="spin window (µs)")
     parser.add_argument("--fifo", type=int, default=0, help="SCHED_FIFO priority (0 = off)")
     parser.add_argument("--cpu", type=int, default=-1, help="pin to this CPU (-1 = off)")
@@ -79,10 +83,27 @@ def main() -> int:
     args = parser.parse_args()
 
     report = apply_realtime(args.fifo, args.cpu, args.gc_freeze)
-    print(f"1 kHz for {args.seconds:g} s per loop; real-time settings: {report.summary()}")
-    ours_ns, scheduler = ours(args.seconds, args.spin_us * 1e-6)
-    naive_ns, naive_drift_ns = naive(args.seconds)
-    sleep_ns = sleep_only(args.seconds)
+    print(
+        f"1 kHz for {args.seconds:g} s per loop in {args.chunks} interleaved slices; "
+        f"real-time settings: {report.summary()}"
+    )
+    slice_s = args.seconds / args.chunks
+    ours_ns: list[int] = []
+    naive_ns: list[int] = []
+    naive_drift_ns: list[int] = []
+    sleep_ns: list[int] = []
+    ticks = overruns = missed = 0
+    for _ in range(args.chunks):
+        samples, scheduler = ours(slice_s, args.spin_us * 1e-6)
+        ours_ns += samples
+        stats = scheduler.stats()
+        ticks += stats.ticks
+        overruns += stats.overruns
+        missed += stats.missed_ticks
+        overshoot, drift = naive(slice_s)
+        naive_ns += overshoot
+        naive_drift_ns += drift
+        sleep_ns += sleep_only(slice_s)
     if args.gc_freeze:
         release_gc()
 
@@ -96,7 +117,6 @@ def main() -> int:
     for label, samples in rows:
         median, p99, worst = summary_us(samples)
         print(f"{label:44s} {median:10.1f} {p99:10.1f} {worst:10.1f}")
-    stats = scheduler.stats()
     ours_p99 = summary_us(ours_ns)[1]
     naive_p99 = summary_us(naive_ns)[1]
     print(f"scheduler: ticks {stats.ticks}, overruns {stats.overruns}, missed {stats.missed_ticks}")
