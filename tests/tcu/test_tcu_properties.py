@@ -16,6 +16,7 @@ import math
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from tcu_toy_plant import ToyPlant
 
 from tcu.config import TcuConfig
 from tcu.core import TcuCore
@@ -28,8 +29,6 @@ from tcu.types import (
     TcuInputs,
     TcuOutputs,
 )
-
-from .toy_plant import ToyPlant
 
 P = ShiftPhase
 CONFIG = TcuConfig()

@@ -6,6 +6,7 @@ import dataclasses
 import math
 
 import pytest
+from tcu_toy_plant import ToyPlant, run
 
 from tcu.config import SpeedSyncConfig, StrategyConfig, TcuConfig
 from tcu.core import TcuCore
@@ -20,8 +21,6 @@ from tcu.types import (
     TcuInputs,
     TcuOutputs,
 )
-
-from .toy_plant import ToyPlant, run
 
 P = ShiftPhase
 FULL_SHIFT = [
