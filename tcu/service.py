@@ -43,7 +43,7 @@ from tcu.clock import NS_PER_S, Clock, ManualClock, WallClock, apply_realtime
 from tcu.config import TcuConfig, TcuConfigError, config_from_mapping
 from tcu.node import NODE_NAME, HealthFigures, TcuNode
 from tcu.scheduler import Scheduler
-from tcu.types import ShiftPhase
+from tcu.types import FaultCode, ShiftPhase
 
 TIME_MODES = ("realtime", "lockstep")
 LOCKSTEP_PEERS: tuple[str, ...] = ("SAC", "INV", "TSM", "VCU")
@@ -170,10 +170,11 @@ def with_bus_overrides(
 
 @dataclass
 class PhaseChange:
-    """The TCU entered ``phase`` at ``time_s`` (service time, s)."""
+    """The TCU entered ``phase`` at ``time_s`` (service time, s) with ``fault_code``."""
 
     time_s: float
     phase: ShiftPhase
+    fault_code: FaultCode = FaultCode.NONE
 
 
 class TcuService:
@@ -276,8 +277,11 @@ class TcuService:
             for frame in out:
                 self._log(frame, now_s)
         phase = self.node.phase
-        if not self.phase_changes or self.phase_changes[-1].phase is not phase:
-            change = PhaseChange(now_s, phase)
+        outputs = self.node.last_outputs
+        fault = outputs.fault_code if outputs is not None else FaultCode.NONE
+        last = self.phase_changes[-1] if self.phase_changes else None
+        if last is None or last.phase is not phase or last.fault_code is not fault:
+            change = PhaseChange(now_s, phase, fault)
             self.phase_changes.append(change)
             if self.on_phase is not None:
                 self.on_phase(change)
