@@ -11,7 +11,7 @@ The three loops run interleaved in ``--chunks`` slices (default 10 slices of 1 s
 they see the same background load on a shared machine.
 
 Usage: .venv/bin/python benchmarks/scheduler_lateness.py [--seconds 10] [--chunks 10]
-       [--spin-us 200] [--fifo 50] [--cpu 1] [--gc-freeze]
+       [--spin-us 200] [--fifo 50] [--cpu 1] [--gc-freeze] [--timer-slack-ns 1]
 """
 
 from __future__ import annotations
@@ -79,10 +79,11 @@ def main() -> int:
     parser.add_argument("--spin-us", type=float, default=200.0, help="spin window (µs)")
     parser.add_argument("--fifo", type=int, default=0, help="SCHED_FIFO priority (0 = off)")
     parser.add_argument("--cpu", type=int, default=-1, help="pin to this CPU (-1 = off)")
+    parser.add_argument("--timer-slack-ns", type=int, default=0, help="0 = default slack")
     parser.add_argument("--gc-freeze", action="store_true", help="gc.freeze() + gc.disable()")
     args = parser.parse_args()
 
-    report = apply_realtime(args.fifo, args.cpu, args.gc_freeze)
+    report = apply_realtime(args.fifo, args.cpu, args.gc_freeze, args.timer_slack_ns)
     print(
         f"1 kHz for {args.seconds:g} s per loop in {args.chunks} interleaved slices; "
         f"real-time settings: {report.summary()}"
@@ -119,7 +120,7 @@ def main() -> int:
         print(f"{label:44s} {median:10.1f} {p99:10.1f} {worst:10.1f}")
     ours_p99 = summary_us(ours_ns)[1]
     naive_p99 = summary_us(naive_ns)[1]
-    print(f"scheduler: ticks {stats.ticks}, overruns {stats.overruns}, missed {stats.missed_ticks}")
+    print(f"scheduler: ticks {ticks}, overruns {overruns}, missed {missed}")
     ratio = ours_p99 / naive_p99 if naive_p99 > 0 else float("nan")
     print(f"p99 ratio scheduler / naive overshoot = {ratio:.3f} (target ≤ 0.3; p99 ≤ 100 µs)")
     return 0

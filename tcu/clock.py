@@ -4,20 +4,23 @@ Times are integer nanoseconds on a monotonic time base (no float drift over long
 
 :class:`WallClock` sleeps until ``spin_window_s`` before a deadline (``time.sleep`` wakes up tens
 of µs late on a general-purpose kernel), then busy-waits the rest on ``time.perf_counter_ns``.
-:func:`apply_realtime` optionally asks for SCHED_FIFO, pins the process to one CPU and freezes
-the garbage collector; each request falls back quietly where the OS refuses, and the report says
-what applied.
+:func:`apply_realtime` optionally asks for SCHED_FIFO, pins the process to one CPU, freezes
+the garbage collector and shortens the timer slack; each request falls back quietly where the
+OS refuses, and the report says what applied.
 """
 
 from __future__ import annotations
 
+import ctypes
 import gc
 import os
+import sys
 import time
 from dataclasses import dataclass
 from typing import Protocol
 
 NS_PER_S = 1_000_000_000
+_PR_SET_TIMERSLACK = 29  # linux/prctl.h
 
 
 class Clock(Protocol):
@@ -82,22 +85,29 @@ class RealtimeReport:
     cpu: int | None
     gc_frozen: bool
     notes: tuple[str, ...]
+    timer_slack_ns: int | None = None
 
     def summary(self) -> str:
         parts = [
             f"SCHED_FIFO {self.fifo_priority}" if self.fifo_priority else "default scheduler",
             f"pinned to CPU {self.cpu}" if self.cpu is not None else "no CPU pinning",
             "gc frozen" if self.gc_frozen else "gc on",
+            f"timer slack {self.timer_slack_ns} ns"
+            if self.timer_slack_ns is not None
+            else "default timer slack",
         ]
         return ", ".join(parts) + "".join(f"; {note}" for note in self.notes)
 
 
-def apply_realtime(priority: int = 0, cpu: int = -1, gc_freeze: bool = False) -> RealtimeReport:
+def apply_realtime(
+    priority: int = 0, cpu: int = -1, gc_freeze: bool = False, timer_slack_ns: int = 0
+) -> RealtimeReport:
     """Request real-time settings for the calling process; never raises.
 
     ``priority`` > 0 asks for SCHED_FIFO at that priority, ``cpu`` ≥ 0 pins to that CPU,
     ``gc_freeze`` moves all current objects to the permanent generation and disables the
-    cyclic collector (undo with :func:`release_gc`).
+    cyclic collector (undo with :func:`release_gc`), ``timer_slack_ns`` > 0 sets the calling
+    thread's timer slack (Linux prctl; the default 50 µs slack makes every sleep wake late).
     """
     notes: list[str] = []
     applied_priority: int | None = None
@@ -114,11 +124,22 @@ def apply_realtime(priority: int = 0, cpu: int = -1, gc_freeze: bool = False) ->
             applied_cpu = cpu
         except (AttributeError, OSError, ValueError) as error:
             notes.append(f"CPU pinning refused ({type(error).__name__})")
+    applied_slack: int | None = None
+    if timer_slack_ns > 0:
+        try:
+            if not sys.platform.startswith("linux"):
+                raise OSError("not Linux")
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(_PR_SET_TIMERSLACK, timer_slack_ns, 0, 0, 0) != 0:
+                raise OSError(ctypes.get_errno(), "prctl")
+            applied_slack = timer_slack_ns
+        except (AttributeError, OSError) as error:
+            notes.append(f"timer slack refused ({type(error).__name__})")
     if gc_freeze:
         gc.collect()
         gc.freeze()
         gc.disable()
-    return RealtimeReport(applied_priority, applied_cpu, gc_freeze, tuple(notes))
+    return RealtimeReport(applied_priority, applied_cpu, gc_freeze, tuple(notes), applied_slack)
 
 
 def release_gc() -> None:

@@ -93,6 +93,8 @@ class SchedulerConfig(_Section):
     cpu_affinity: int = _num(-1, -1, 1023, "")
     # gc.freeze() + gc.disable() before the loop
     gc_freeze: bool = False
+    # Linux timer slack of the loop thread (ns); 0 leaves the default (50 µs)
+    timer_slack_ns: int = _num(0, 0, 1_000_000, "ns")
     overrun_policy: str = _choice("skip", ("skip", "resync"))
     stats_window: int = _num(100_000, 100, 10_000_000, "samples")
 

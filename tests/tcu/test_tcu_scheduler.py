@@ -172,3 +172,11 @@ def test_apply_realtime_falls_back_quietly() -> None:
     report = apply_realtime(priority=1, cpu=10_000)  # probably refused here; must not raise
     assert report.cpu is None
     assert isinstance(report.summary(), str)
+
+
+def test_timer_slack_is_applied_or_reported() -> None:
+    report = apply_realtime(timer_slack_ns=1000)
+    try:
+        assert report.timer_slack_ns == 1000 or any("timer slack" in n for n in report.notes)
+    finally:
+        apply_realtime(timer_slack_ns=50_000)  # the Linux default
