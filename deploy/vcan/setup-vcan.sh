@@ -8,6 +8,8 @@
 set -euo pipefail
 
 prog=${0##*/}
+# ip and modprobe live in sbin, which a user's PATH may lack.
+export PATH="$PATH:/usr/sbin:/sbin"
 if [ "$#" -eq 0 ]; then
     set -- vcan0 vcan1
 fi
