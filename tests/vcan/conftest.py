@@ -30,7 +30,7 @@ import struct
 import subprocess
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
@@ -38,7 +38,6 @@ import can
 import pytest
 
 VCAN_DIR = Path(__file__).resolve().parent
-PROJECT_DIR = VCAN_DIR.parents[1]
 REQUIRE_ENV = "TCU_REQUIRE_VCAN"
 CHANNEL_ENV = "TCU_VCAN_CHANNEL"
 DEFAULT_CHANNEL = "vcan0"
@@ -106,16 +105,20 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(marker)
 
 
-@pytest.fixture(scope="session")
-def vcan_channel() -> str:
-    """The SocketCAN interface for the test (vcan0 unless TCU_VCAN_CHANNEL says otherwise)."""
-    channel = configured_channel()
+def require_channel(channel: str) -> str:
+    """Skip the test (fail it under TCU_REQUIRE_VCAN=1) unless ``channel`` is usable."""
     problem = vcan_problem(channel)
     if problem is not None:
         if vcan_required():
             pytest.fail(f"{REQUIRE_ENV}=1 but {problem}", pytrace=False)
         pytest.skip(problem)
     return channel
+
+
+@pytest.fixture(scope="session")
+def vcan_channel() -> str:
+    """The SocketCAN interface for the test (vcan0 unless TCU_VCAN_CHANNEL says otherwise)."""
+    return require_channel(configured_channel())
 
 
 @pytest.fixture(autouse=True)
@@ -137,7 +140,7 @@ class CandumpCapture:
     channel: str
     path: Path
     process: subprocess.Popen[bytes]
-    _stopped: bool = field(default=False)
+    _stopped: bool = False
 
     def wait_until_capturing(
         self, receivers_before: int, timeout_s: float = CAPTURE_READY_TIMEOUT_S
@@ -202,7 +205,8 @@ def candump_capture(vcan_channel: str, tmp_path: Path) -> Iterator[Callable[...,
     captures: list[CandumpCapture] = []
 
     def start(channel: str | None = None) -> CandumpCapture:
-        channel = channel or vcan_channel
+        # Another interface (vcan1, the private actuator bus in the VM) is checked like vcan0.
+        channel = require_channel(channel) if channel else vcan_channel
         path = tmp_path / f"candump-{channel}-{len(captures)}.log"
         receivers_before = receiver_count(channel)
         with path.open("wb") as log_file, path.with_suffix(".err").open("wb") as err_file:

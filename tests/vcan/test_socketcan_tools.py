@@ -146,3 +146,19 @@ def test_dbc_frames_round_trip_through_candump_and_cantools_decode(
     assert "SAC_Status(" in lines[1]
     assert "SleevePosition_m: 0.008 m" in lines[1]
     assert "ActuatorState: 2" in lines[1]
+
+
+def test_captures_on_two_interfaces_see_only_their_own_bus(
+    candump_capture: Callable[..., CandumpCapture], vcan_channel: str
+) -> None:
+    """The VM brings up vcan1 for a private actuator bus: it must be a separate bus."""
+    private_channel = "vcan1"
+    shared = candump_capture()
+    private = candump_capture(private_channel)
+    for channel, frame in ((vcan_channel, "0A0#01"), (private_channel, "0B0#02")):
+        subprocess.run(["cansend", channel, frame], check=True, timeout=PROCESS_TIMEOUT_S)
+    shared_frames = read_candump_log(shared.stop())
+    private_frames = read_candump_log(private.stop())
+    assert [frame_key(m) for m in shared_frames] == [(0x0A0, False, b"\x01")]
+    assert [frame_key(m) for m in private_frames] == [(0x0B0, False, b"\x02")]
+    assert private_frames[0].channel == private_channel
