@@ -224,7 +224,8 @@ class Sequencer:
             events.append((Event.TORQUE_RESTORED, none))
 
         request = self.pending_request
-        if request is not ShiftRequest.NONE:
+        # a request made during start-up is held until INIT knows the gear
+        if request is not ShiftRequest.NONE and phase is not P.INIT:
             requested = Gear(int(request))
             already = (phase is P.IN_GEAR and requested is self.engaged_gear) or (
                 phase in _SHIFTING and requested is self.target_gear

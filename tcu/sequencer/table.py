@@ -92,7 +92,7 @@ REACTIONS: dict[ShiftPhase, dict[Event, Reaction]] = {
         E.ACTUATOR_FAULT: Reaction(fault=F.ACTUATOR_REPORTED_FAULT),
         E.INVERTER_FAULT: Reaction(fault=F.INVERTER_REPORTED_FAULT),
         E.PLAUSIBILITY_FAILED: STAY_LATCH,
-        **_SHIFT_REJECTS,
+        # no request events here: a request made during start-up waits for IN_GEAR
     },
     P.IN_GEAR: {
         E.SHIFT_REQUESTED: Reaction(P.TORQUE_REDUCTION, A.BEGIN_SHIFT),

@@ -330,3 +330,14 @@ def test_actuator_state_values_are_read() -> None:
     core, toy = started()
     out = core.step(dataclasses.replace(toy.inputs(), actuator_state=ActuatorState.FAULT), 0.001)
     assert out.fault_code is FaultCode.ACTUATOR_REPORTED_FAULT and out.phase is P.IN_GEAR
+
+
+def test_request_during_startup_is_held_until_in_gear() -> None:
+    core = TcuCore()
+    toy = ToyPlant(shift_request=ShiftRequest.GEAR_2)  # the VCU asks for gear 2 from the start
+    waiting = dataclasses.replace(toy.inputs(), actuator_valid=False)
+    for _ in range(30):
+        assert core.step(waiting, 0.001).phase is P.INIT
+    history = run(core, toy, 1.0)
+    assert phases(history) == [P.IN_GEAR, *FULL_SHIFT[1:]]
+    assert toy.engaged == 2
