@@ -1,7 +1,7 @@
 """The deployment files stay consistent with the code they configure.
 
-* The example hardware configs' bus tables are valid for can_io's bus configuration, and the
-  TCU example's other tables are a valid TCU calibration (unknown keys are errors there).
+* The example hardware configs load with the services' own config readers (unknown keys are
+  errors there), with the actuator bus on can1 and the powertrain bus on can0.
 * The systemd units start the commands the example configs are written for.
 * deploy/vcan/setup-vcan.sh reports a kernel without vcan in one line with exit status 3.
 """
@@ -17,8 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from can_io.bus import BusesConfig
-from tcu.config import config_from_mapping
+from plant_sim.service import plant_service_config_from_mapping
+from tcu.service import service_config_from_mapping
 
 PROJECT_DIR = Path(__file__).resolve().parents[2]
 CONFIG_DIR = PROJECT_DIR / "deploy" / "config"
@@ -32,20 +32,21 @@ def load_toml(path: Path) -> dict[str, object]:
         return tomllib.load(handle)
 
 
-@pytest.mark.parametrize("name", ["hardware-socketcan.toml", "hardware-plant-sim.toml"])
-def test_example_configs_put_act_on_can1_and_pt_on_can0(name: str) -> None:
-    document = load_toml(CONFIG_DIR / name)
-    buses = BusesConfig.from_mapping(document["buses"])  # type: ignore[arg-type]
-    assert (buses.act.interface, buses.act.channel) == ("socketcan", "can1")
-    assert (buses.pt.interface, buses.pt.channel) == ("socketcan", "can0")
-    assert buses.act.bitrate == buses.pt.bitrate == 1_000_000
+def test_tcu_example_config_loads_as_a_tcu_service_config() -> None:
+    config = service_config_from_mapping(load_toml(CONFIG_DIR / "hardware-socketcan.toml"))
+    assert (config.buses.act.interface, config.buses.act.channel) == ("socketcan", "can1")
+    assert (config.buses.pt.interface, config.buses.pt.channel) == ("socketcan", "can0")
+    assert config.buses.act.bitrate == config.buses.pt.bitrate == 1_000_000
+    assert config.time_mode == "realtime"
+    assert config.calibration.scheduler.realtime_priority == 50
 
 
-def test_tcu_example_calibration_tables_are_valid() -> None:
-    document = load_toml(CONFIG_DIR / "hardware-socketcan.toml")
-    document.pop("buses")
-    config = config_from_mapping(document)
-    assert config.scheduler.realtime_priority == 50
+def test_plant_example_config_leaves_the_actuator_to_real_hardware() -> None:
+    config = plant_service_config_from_mapping(load_toml(CONFIG_DIR / "hardware-plant-sim.toml"))
+    assert "SAC" not in config.nodes
+    assert set(config.nodes) == {"INV", "TSM", "VCU"}
+    assert (config.buses.pt.interface, config.buses.pt.channel) == ("socketcan", "can0")
+    assert (config.buses.act.interface, config.buses.act.channel) == ("socketcan", "can1")
 
 
 def read_unit(name: str) -> configparser.ConfigParser:
