@@ -30,7 +30,7 @@ from plant_sim.params import (
 )
 
 DEFAULT_DATA_PATH = Path(__file__).parent / "data" / "paper_tables.csv"
-METRICS = ("t_s_s", "t_p_s", "jerk_max_m_s3", "work_j")
+METRICS = ("t_s_s", "t_p_s", "jerk_max_m_s3", "jerk_engagement_max_m_s3", "work_j")
 RUNS = ("engagement", "whole_shift")
 FAIL_RESIDUAL = 2.0
 COLUMNS = ("table", "synchronizer", "run", "speed_difference_rpm", "shift_force_n", "overrides",

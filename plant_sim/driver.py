@@ -40,6 +40,16 @@ def trace_from_records(rec: np.ndarray) -> ShiftTrace:
     )
 
 
+HOLD_KP_N_M = 1.0e5  # neutral-hold position gain: 150 N at 1.5 mm
+HOLD_KD_N_S_M = 600.0  # neutral-hold velocity gain
+
+
+def _hold_neutral(x: np.ndarray, force_limit_n: float) -> float:
+    """Force-limited position PD of the reference driver holding the sleeve at x = 0."""
+    f = -HOLD_KP_N_M * x[m.X_S] - HOLD_KD_N_S_M * x[m.V_S]
+    return float(min(max(f, -force_limit_n), force_limit_n))
+
+
 @dataclass(frozen=True)
 class RunResult:
     trace: ShiftTrace
@@ -89,12 +99,12 @@ def run_whole_shift(
     params: PlantParams,
     synchronizer: str = "spring",
     *,
-    drive_torque_nm: float = 60.0,
+    drive_torque_nm: float = 30.0,
     vehicle_speed_m_s: float = 10.0,
     shift_force_n: float = 150.0,
     disengage_force_n: float = 150.0,
     sync_threshold_rad_s: float = 30 * RPM,
-    torque_ramp_s: float = 0.1,
+    torque_ramp_s: float = 0.25,
     pre_s: float = 0.05,
     post_s: float = 0.2,
     timeout_s: float = 2.0,
@@ -103,9 +113,10 @@ def run_whole_shift(
 ) -> RunResult:
     """1 -> 2 upshift, the five steps of Section 3.2 (t_p over the whole trace).
 
-    The synchronizer engages when the EM speed control has brought the target gear within
-    ``sync_threshold_rad_s`` of the output shaft (approaching from above), so the residual
-    speed difference at engagement is the threshold (30 rpm, as in the paper's comparison).
+    The EM speed control (inverter speed PI) targets the synchronous speed plus
+    ``sync_threshold_rad_s`` at the target dog gear and the engagement starts once the speed
+    difference is within 3 % of that residual, with the EM then in torque mode at 0 N*m; so the
+    residual speed difference at engagement is the threshold (30 rpm, as in the paper).
     """
     pt = params.powertrain
     plant = Plant(params, synchronizer, initial_gear=1, vehicle_speed_m_s=vehicle_speed_m_s,
@@ -115,6 +126,7 @@ def run_whole_shift(
     n_max = round(timeout_s / TICK_S)
     restore_target = drive_torque_nm
     done_at = None
+    settled = 0
     for k in range(n_max):
         t = k * TICK_S
         x = plant.x
@@ -128,14 +140,20 @@ def run_whole_shift(
             if frac <= 0.0:
                 phase, t_phase = "disengage", t
         if phase == "disengage":
-            inp = PlantInputs(disengage_force_n, True, MotorMode.TORQUE, 0.0)
-            if x[m.X_S] >= -params.sleeve.neutral_band_m:
+            # position PD towards neutral, force-limited: pulls the sleeve out and stops it there
+            inp = PlantInputs(_hold_neutral(x, disengage_force_n), True, MotorMode.TORQUE, 0.0)
+            if abs(x[m.X_S]) <= params.sleeve.neutral_band_m and abs(x[m.V_S]) < 0.02:
                 phase, t_phase = "speed_sync", t
         if phase == "speed_sync":
-            target_speed = x[m.W_S] * pt.gear2_ratio
-            inp = PlantInputs(0.0, False, MotorMode.SPEED, 0.0, target_speed)
+            target_speed = (x[m.W_S] + sync_threshold_rad_s) * pt.gear2_ratio
+            inp = PlantInputs(_hold_neutral(x, disengage_force_n), True, MotorMode.SPEED, 0.0,
+                              target_speed)
             dw = x[m.W_G] / pt.gear2_ratio - x[m.W_S]
-            if abs(dw) <= sync_threshold_rad_s:
+            if abs(dw - sync_threshold_rad_s) <= 0.03 * max(abs(sync_threshold_rad_s), 0.5):
+                settled += 1
+            else:
+                settled = 0
+            if settled >= 20:  # 20 ms inside the band
                 phase, t_phase = "engage", t
         if phase == "engage":
             inp = PlantInputs(shift_force_n, True, MotorMode.TORQUE, 0.0)

@@ -99,6 +99,7 @@ class Sweep:
     shift_force_n: float = 150.0
     overrides: tuple[tuple[str, float], ...] = ()
     paper_trend: str = ""
+    note: str = ""
     synchronizers: tuple[str, ...] = ("spring",)
     run: str = "engagement"
 
@@ -111,6 +112,9 @@ SWEEPS: dict[str, Sweep] = {
                      "synchronizer", "-", (0.0, 1.0),
                      overrides=(("powertrain.em_inertia_kg_m2", 0.12),),
                      paper_trend="spring-based: shorter t_s and t_p, lower jerk (8.5561 -> 6.2900)",
+                     note="engage jerk: leaving neutral to engaged + 0.1 s (the synchronizer's "
+                     "shock, compared with the paper's figures); max|jerk| covers the whole "
+                     "shift incl. torque ramps and the spring release on disengagement",
                      synchronizers=("cone", "spring"), run="whole_shift"),
     "stiffness": Sweep("stiffness", "Table 3: torque-spring stiffness", "spring.spring_stiffness_nm_rad",
                        "N*m/rad", (30.0, 40.0, 50.0, 60.0, 70.0),
@@ -173,7 +177,8 @@ def sweep_specs(sweep: Sweep, params: PlantParams, values: Iterable[float] | Non
     return specs
 
 
-ROW_KEYS = ("t_s_s", "t_p_s", "jerk_max_m_s3", "work_j", "impact_speed_m_s", "friction_work_j")
+ROW_KEYS = ("t_s_s", "t_p_s", "jerk_max_m_s3", "jerk_engagement_max_m_s3", "work_j",
+            "impact_speed_m_s", "friction_work_j")
 
 
 def result_rows(sweep: Sweep, results: Sequence[PointResult]) -> list[dict[str, Any]]:
@@ -191,15 +196,18 @@ def result_rows(sweep: Sweep, results: Sequence[PointResult]) -> list[dict[str, 
 
 def format_table(sweep: Sweep, rows: Sequence[dict[str, Any]]) -> str:
     head = f"{sweep.title}\n  paper: {sweep.paper_trend}\n"
-    cols = ("t_s [s]", "t_p [s]", "max|jerk| [m/s^3]", "W [J]", "impact [m/s]", "W_fric [J]")
-    lines = [head, f"  {'case':>16} " + " ".join(f"{c:>17}" for c in cols)]
+    if sweep.note:
+        head += f"  note: {sweep.note}\n"
+    cols = ("t_s [s]", "t_p [s]", "max|jerk| [m/s^3]", "engage jerk", "W [J]", "impact [m/s]",
+            "W_fric [J]")
+    lines = [head, f"  {'case':>14} " + " ".join(f"{c:>12}" for c in cols)]
     for row in rows:
         cells = []
         for k in ROW_KEYS:
             v = row[k]
-            cells.append(f"{v:17.4f}" if isinstance(v, float) and math.isfinite(v) else
-                         f"{'not engaged' if k == 't_s_s' else 'nan':>17}")
-        lines.append(f"  {row['label']:>16} " + " ".join(cells))
+            cells.append(f"{v:12.4f}" if isinstance(v, float) and math.isfinite(v) else
+                         f"{'not engaged' if k == 't_s_s' else 'nan':>12}")
+        lines.append(f"  {row['label']:>14} " + " ".join(cells))
     return "\n".join(lines)
 
 

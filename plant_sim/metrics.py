@@ -92,6 +92,7 @@ class MetricConfig:
     neutral_band_m: float = 0.3e-3  # |x| below this is neutral
     engaged_position_m: float = 9.8e-3  # |x| at or above this is engaged
     jerk: JerkEvaluation = JerkEvaluation()
+    engagement_post_s: float = 0.1  # the engagement jerk window ends this long after engaged
 
 
 @dataclass(frozen=True)
@@ -100,7 +101,8 @@ class ShiftMetrics:
 
     t_s_s: float  # engaging time: sleeve from leaving neutral to the engaged position
     t_p_s: float  # power interruption: total time with (filtered) vehicle accel < 0
-    jerk_max_m_s3: float  # max |d(accel)/dt| with the configured evaluation
+    jerk_max_m_s3: float  # max |d(accel)/dt| over the whole trace (configured evaluation)
+    jerk_engagement_max_m_s3: float  # same, only from leaving neutral to engaged + post window
     work_j: float  # shift-motor work: integral of F*v from leaving neutral to engaged
     impact_speed_m_s: float  # sleeve speed on arrival at the engaged position (end stop)
     first_contact_speed_m_s: float  # sleeve speed at the first synchronizer contact (stage 2)
@@ -110,6 +112,7 @@ class ShiftMetrics:
     def as_dict(self) -> dict[str, float | bool]:
         return {
             "t_s_s": self.t_s_s, "t_p_s": self.t_p_s, "jerk_max_m_s3": self.jerk_max_m_s3,
+            "jerk_engagement_max_m_s3": self.jerk_engagement_max_m_s3,
             "work_j": self.work_j, "impact_speed_m_s": self.impact_speed_m_s,
             "first_contact_speed_m_s": self.first_contact_speed_m_s,
             "friction_work_j": self.friction_work_j, "engaged": self.engaged,
@@ -169,11 +172,18 @@ def compute_metrics(trace: ShiftTrace, target_gear: int,
     _, a_f, jerk = evaluate_jerk(t, np.asarray(trace.vehicle_accel_m_s2, dtype=float), config.jerk)
     dt = 1.0 / config.jerk.sample_rate_hz
     t_p = float(np.count_nonzero(a_f < 0.0) * dt)
+    jerk_eng = nan
+    if i_start is not None and i_end is not None:
+        t_j = np.arange(len(jerk)) * dt + t[0]
+        window = (t_j >= t[i_start]) & (t_j <= t[i_end] + config.engagement_post_s)
+        if np.any(window):
+            jerk_eng = float(np.max(np.abs(jerk[window])))
     fw = nan
     if trace.friction_work_j is not None and len(trace.friction_work_j):
         fw = float(trace.friction_work_j[-1] - trace.friction_work_j[0])
     return ShiftMetrics(
         t_s_s=t_s, t_p_s=t_p, jerk_max_m_s3=float(np.max(np.abs(jerk))) if jerk.size else nan,
+        jerk_engagement_max_m_s3=jerk_eng,
         work_j=work, impact_speed_m_s=impact, first_contact_speed_m_s=first_contact,
         friction_work_j=fw, engaged=bool(engaged_idx.size),
     )

@@ -152,24 +152,26 @@ def _tooth_contact(z, zdot, phi, phidot, radius, clear, pitch, k, c, n, ramp, be
     overlap = abs(s) - clear
     if overlap <= 0.0:
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    if z <= 0.0:
-        # chamfer on chamfer: parallel faces at half angle beta from the axis; beyond the
-        # chamfer width the flat tooth tops meet (no circumferential component)
-        sb = math.sin(beta)
-        cb = math.cos(beta)
-        o_max = hch * math.tan(beta)
-        on_top = overlap > o_max
-        if on_top:
-            overlap = o_max
-        delta = z * sb + overlap * cb
+    # chamfer on chamfer: parallel faces at half angle beta from the axis; beyond the chamfer
+    # width the flat tooth tops meet (no circumferential component). Just past the gap entry
+    # (z > 0) the sleeve corner is still nearer the chamfer face than the flank face: the
+    # penetration is the smaller of the two distances, which keeps the contact potential
+    # continuous across z = 0.
+    sb = math.sin(beta)
+    cb = math.cos(beta)
+    o_max = hch * math.tan(beta)  # hch: combined roof depth of sleeve and part
+    on_top = overlap > o_max
+    o_ch = o_max if on_top else overlap
+    delta = z * sb + o_ch * cb
+    if z <= 0.0 or delta < overlap:
         if delta <= 0.0:
             return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-        ddot = zdot * sb if on_top else zdot * sb + sig * sdot * cb
         if on_top:
-            fn = _pen_force(delta, ddot, k, c, n, ramp)
+            fn = _pen_force(delta, zdot * sb, k, c, n, ramp)
             ff = mu_ch * fn * math.tanh(sig * sdot / v_eps)  # sliding across the top
             return (-fn * sb, -sig * ff, ff * sig * sdot,
                     k * delta ** (n + 1.0) / (n + 1.0), fn, 1.0)
+        ddot = zdot * sb + sig * sdot * cb
         fn = _pen_force(delta, ddot, k, c, n, ramp)
         v_t = zdot * cb - sig * sdot * sb  # sliding speed along the face
         ff = mu_ch * fn * math.tanh(v_t / v_eps)

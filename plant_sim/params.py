@@ -108,10 +108,12 @@ class SleeveParams:
         0.7854, "rad", "pos", "beta, 45 deg from the axis (90 deg included roof)"
     )
     chamfer_depth_m: float = _p(
-        1.0e-3, "m", "pos", "axial height of the guide/blocking-ring roof chamfers; flat tops beyond"
+        2.4e-3, "m", "pos",
+        "combined roof-chamfer depth, sleeve on guide/blocking ring; flat tooth tops beyond "
+        "an overlap of depth*tan(beta)",
     )
     dog_chamfer_depth_m: float = _p(
-        4.4e-3, "m", "pos", "axial height of the dog-tooth chamfers (4.4 mm at 45 deg: pointed)"
+        4.4e-3, "m", "pos", "combined roof-chamfer depth, sleeve on dog teeth"
     )
     ring_contact_radius_m: float = _p(0.045, "m", "pos", "R sleeve/guide-ring teeth")
     dog_contact_radius_m: float = _p(0.045, "m", "pos", "R' sleeve/dog teeth")
@@ -187,8 +189,8 @@ class InverterParams:
     torque_limit_nm: float = _p(250.0, "N*m", "pos", "peak EM torque")
     power_limit_w: float = _p(90.0e3, "W", "pos", "peak EM power")
     time_constant_s: float = _p(2.0e-3, "s", "pos", "current loop")
-    speed_kp_nm_s_rad: float = _p(2.0, "N*m*s/rad", "nonneg", "speed PI proportional gain")
-    speed_ki_nm_rad: float = _p(20.0, "N*m/rad", "nonneg", "speed PI integral gain")
+    speed_kp_nm_s_rad: float = _p(5.0, "N*m*s/rad", "nonneg", "speed PI proportional gain")
+    speed_ki_nm_rad: float = _p(40.0, "N*m/rad", "nonneg", "speed PI integral gain")
 
 
 @dataclass(frozen=True)

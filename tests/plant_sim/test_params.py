@@ -1,0 +1,74 @@
+"""Parameter loading and validation: one-line errors naming the field."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from plant_sim.cli import main
+from plant_sim.params import (
+    DEFAULT_PARAMS_PATH,
+    ParameterError,
+    PlantParams,
+    load_params,
+    params_from_dict,
+    with_overrides,
+)
+
+
+def test_shipped_parameters_load_and_are_frozen() -> None:
+    params = load_params(DEFAULT_PARAMS_PATH)
+    assert params.sleeve.teeth == 16
+    assert params.sleeve.contact_exponent == pytest.approx(2.2)
+    with pytest.raises(AttributeError):
+        params.sleeve.mass_kg = 2.0  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(
+    ("data", "needle"),
+    [
+        ({"sleeve": {"mass_kgg": 1.0}}, "sleeve.mass_kgg"),
+        ({"sleve": {"mass_kg": 1.0}}, "sleve"),
+        ({"sleeve": {"mass_kg": -1.0}}, "sleeve.mass_kg"),
+        ({"spring": {"spring_stiffness_nm_rad": -50.0}}, "spring.spring_stiffness_nm_rad"),
+        ({"powertrain": {"tyre_stiffness_nm_rad": math.nan}}, "powertrain.tyre_stiffness_nm_rad"),
+        ({"vehicle": {"mass_kg": "heavy"}}, "vehicle.mass_kg"),
+        ({"sim": {"integrator": "euler"}}, "sim.integrator"),
+    ],
+)
+def test_bad_values_name_the_field(data: dict, needle: str) -> None:
+    with pytest.raises(ParameterError, match=needle.replace(".", r"\.")):
+        params_from_dict(data)
+
+
+def test_override_is_validated() -> None:
+    with pytest.raises(ParameterError, match="powertrain.em_inertia_kg_m2"):
+        with_overrides(PlantParams(), {"powertrain.em_inertia_kg_m2": 0.0})
+
+
+def test_unknown_key_in_file_gives_one_line_cli_error(tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[sleeve]\nmass_kg = 1.0\nfoo = 2\n")
+    code = main(["experiment", "inertia", "--params", str(bad), "--values", "0.15"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert "\n" not in err and "sleeve.foo" in err
+
+
+def test_negative_mass_in_file_gives_one_line_cli_error(tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[vehicle]\nmass_kg = -1500.0\n")
+    assert main(["calibrate", "--params", str(bad), "--report-only"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "vehicle.mass_kg" in err
+
+
+def test_out_of_range_sweep_value_gives_one_line_error(capsys) -> None:
+    assert main(["experiment", "force", "--values", "100,-5"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "shift_force_n" in err
+    assert main(["experiment", "inertia", "--values", "nan"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "em_inertia_kg_m2" in err
