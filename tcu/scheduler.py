@@ -221,7 +221,7 @@ class Scheduler:
             self._lateness_index = (self._lateness_index + 1) % self._window
 
     def lateness_samples_s(self) -> list[float]:
-        """The lateness window (s), oldest first order not guaranteed."""
+        """The lateness samples of the sliding window in s (in ring-buffer order)."""
         return [value / NS_PER_S for value in self._lateness_ns]
 
     def stats(self) -> SchedulerStats:

@@ -28,6 +28,10 @@ from tcu.types import (
 
 P = ShiftPhase
 
+_SHIFTING = frozenset({P.TORQUE_REDUCTION, P.DISENGAGE, P.SPEED_SYNC, P.ENGAGE, P.TORQUE_RESTORE})
+# phases in which the engaged gear is known and must match the sleeve position and the speeds
+_IN_GEAR_PHASES = frozenset({P.IN_GEAR, P.TORQUE_REDUCTION, P.TORQUE_RESTORE})
+
 # timers accumulate dt; the tolerance keeps n·dt == budget from missing by a rounding error
 _TIME_EPS_S = 1e-9
 
@@ -368,7 +372,3 @@ class Sequencer:
             position_m, g.engaged_threshold_m, g.neutral_window_m
         )
         self.target_gear = self.engaged_gear
-
-
-_SHIFTING = frozenset({P.TORQUE_REDUCTION, P.DISENGAGE, P.SPEED_SYNC, P.ENGAGE, P.TORQUE_RESTORE})
-_IN_GEAR_PHASES = frozenset({P.IN_GEAR, P.TORQUE_REDUCTION, P.TORQUE_RESTORE})
