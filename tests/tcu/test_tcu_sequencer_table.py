@@ -131,3 +131,25 @@ def test_complete_shift_counts_only_a_changed_gear() -> None:
     aborted.target_gear = Gear.GEAR_1
     aborted.apply(Event.TORQUE_RESTORED, FaultCode.NONE)
     assert aborted.shift_count == 0 and aborted.engaged_gear is Gear.GEAR_1
+
+
+def test_the_documented_table_is_the_code_table() -> None:
+    from pathlib import Path
+
+    doc = Path(__file__).parents[2] / "docs" / "tcu-core.md"
+    documented = {}
+    for line in doc.read_text(encoding="utf-8").splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 5 and cells[0] in ShiftPhase.__members__ and cells[1] in Event.__members__:
+            documented[(ShiftPhase[cells[0]], Event[cells[1]])] = tuple(cells[2:])
+    in_code = {}
+    for phase, row in REACTIONS.items():
+        for event, r in row.items():
+            nxt = r.next_phase.name if r.next_phase is not None else "stay"
+            act = r.action.name if r.action is not Action.NONE else "—"
+            if r.fault is not None:
+                fault = r.fault.name
+            else:
+                fault = "from event" if r.fault_from_event else "—"
+            in_code[(phase, event)] = (nxt, act, fault)
+    assert documented == in_code
