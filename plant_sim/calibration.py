@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from plant_sim.experiments import PointSpec, map_points
-from plant_sim.metrics import JerkEvaluation
+from plant_sim.metrics import DEFAULT_JERK, JerkEvaluation
 from plant_sim.params import (
     ParameterError,
     PlantParams,
@@ -33,8 +33,18 @@ DEFAULT_DATA_PATH = Path(__file__).parent / "data" / "paper_tables.csv"
 METRICS = ("t_s_s", "t_p_s", "jerk_max_m_s3", "jerk_engagement_max_m_s3", "work_j")
 RUNS = ("engagement", "whole_shift")
 FAIL_RESIDUAL = 2.0
-COLUMNS = ("table", "synchronizer", "run", "speed_difference_rpm", "shift_force_n", "overrides",
-           "metric", "value", "fit", "note")
+COLUMNS = (
+    "table",
+    "synchronizer",
+    "run",
+    "speed_difference_rpm",
+    "shift_force_n",
+    "overrides",
+    "metric",
+    "value",
+    "fit",
+    "note",
+)
 
 
 class DataError(ValueError):
@@ -59,8 +69,13 @@ class MeasuredRow:
         return self.run in RUNS
 
     def condition_key(self) -> tuple[Any, ...]:
-        return (self.synchronizer, self.run, self.speed_difference_rpm, self.shift_force_n,
-                self.overrides)
+        return (
+            self.synchronizer,
+            self.run,
+            self.speed_difference_rpm,
+            self.shift_force_n,
+            self.overrides,
+        )
 
 
 def load_measured(path: str | Path | None = None) -> list[MeasuredRow]:
@@ -87,8 +102,11 @@ def load_measured(path: str | Path | None = None) -> list[MeasuredRow]:
             value = float(rec["value"])
             dw = float(rec["speed_difference_rpm"])
             force = float(rec["shift_force_n"])
-            for name, v in (("value", value), ("speed_difference_rpm", dw),
-                            ("shift_force_n", force)):
+            for name, v in (
+                ("value", value),
+                ("speed_difference_rpm", dw),
+                ("shift_force_n", force),
+            ):
                 if not math.isfinite(v):
                     raise DataError(f"{where}: {name} must be finite")
             if value <= 0.0:
@@ -113,8 +131,20 @@ def load_measured(path: str | Path | None = None) -> list[MeasuredRow]:
             if isinstance(exc, DataError):
                 raise
             raise DataError(f"{where}: {exc}") from None
-        rows.append(MeasuredRow(rec["table"].strip(), syn, rec["run"].strip(), dw, force,
-                                tuple(ov), metric, value, fit == "1", rec["note"].strip()))
+        rows.append(
+            MeasuredRow(
+                rec["table"].strip(),
+                syn,
+                rec["run"].strip(),
+                dw,
+                force,
+                tuple(ov),
+                metric,
+                value,
+                fit == "1",
+                rec["note"].strip(),
+            )
+        )
     return rows
 
 
@@ -142,7 +172,9 @@ def parse_free(spec: str) -> FreeParameter:
     try:
         lo, hi = float(parts[1]), float(parts[2])
     except ValueError:
-        raise ParameterError(f"{name}: bounds must be numbers, got {parts[1]!r}, {parts[2]!r}")
+        raise ParameterError(
+            f"{name}: bounds must be numbers, got {parts[1]!r}, {parts[2]!r}"
+        ) from None
     check_value(name, lo)
     check_value(name, hi)
     if not lo < hi:
@@ -157,11 +189,19 @@ class CellReport:
 
     @property
     def error(self) -> float:
-        return (self.model - self.row.value) / self.row.value if math.isfinite(self.model) else math.nan
+        return (
+            (self.model - self.row.value) / self.row.value
+            if math.isfinite(self.model)
+            else math.nan
+        )
 
 
-def evaluate(params: PlantParams, rows: Sequence[MeasuredRow], workers: int | None = None,
-             jerk: JerkEvaluation = JerkEvaluation()) -> list[CellReport]:
+def evaluate(
+    params: PlantParams,
+    rows: Sequence[MeasuredRow],
+    workers: int | None = None,
+    jerk: JerkEvaluation = DEFAULT_JERK,
+) -> list[CellReport]:
     """Simulate every distinct condition once and report each runnable row's model value."""
     runnable = [r for r in rows if r.runnable]
     keys: list[tuple[Any, ...]] = []
@@ -180,8 +220,13 @@ def evaluate(params: PlantParams, rows: Sequence[MeasuredRow], workers: int | No
 
 
 def residuals(cells: Sequence[CellReport], fit_only: bool = True) -> np.ndarray:
-    return np.array([c.error if math.isfinite(c.error) else FAIL_RESIDUAL
-                     for c in cells if c.row.fit or not fit_only])
+    return np.array(
+        [
+            c.error if math.isfinite(c.error) else FAIL_RESIDUAL
+            for c in cells
+            if c.row.fit or not fit_only
+        ]
+    )
 
 
 @dataclass
@@ -194,10 +239,16 @@ class FitResult:
     evaluations: int
 
 
-def fit(params: PlantParams, rows: Sequence[MeasuredRow],
-        free: Sequence[FreeParameter] = DEFAULT_FREE, *, workers: int | None = None,
-        max_evaluations: int = 60, jerk: JerkEvaluation = JerkEvaluation(),
-        log: Callable[[str], None] | None = None) -> FitResult:
+def fit(
+    params: PlantParams,
+    rows: Sequence[MeasuredRow],
+    free: Sequence[FreeParameter] = DEFAULT_FREE,
+    *,
+    workers: int | None = None,
+    max_evaluations: int = 60,
+    jerk: JerkEvaluation = DEFAULT_JERK,
+    log: Callable[[str], None] | None = None,
+) -> FitResult:
     """Least-squares fit of ``free`` parameters (log-scaled, bounded) to the fit rows."""
     from scipy.optimize import least_squares
 
@@ -210,48 +261,70 @@ def fit(params: PlantParams, rows: Sequence[MeasuredRow],
     n_eval = 0
 
     def with_x(x: np.ndarray) -> PlantParams:
-        return with_overrides(params, {f.name: float(math.exp(v)) for f, v in zip(free, x,
-                                                                                   strict=True)})
+        return with_overrides(
+            params, {f.name: float(math.exp(v)) for f, v in zip(free, x, strict=True)}
+        )
 
     def fun(x: np.ndarray) -> np.ndarray:
         nonlocal n_eval
         n_eval += 1
         res = residuals(evaluate(with_x(x), fit_rows, workers, jerk))
         if log:
-            vals = ", ".join(f"{f.name.split('.')[-1]}={math.exp(v):.4g}" for f, v in
-                             zip(free, x, strict=True))
+            vals = ", ".join(
+                f"{f.name.split('.')[-1]}={math.exp(v):.4g}" for f, v in zip(free, x, strict=True)
+            )
             log(f"  eval {n_eval:3d}: rms rel. error {np.sqrt(np.mean(res**2)):.4f}  [{vals}]")
         return res
 
     r0 = fun(x0)
-    sol = least_squares(fun, x0, bounds=(lo, hi), diff_step=0.05, max_nfev=max_evaluations,
-                        x_scale=1.0, method="trf")
+    sol = least_squares(
+        fun,
+        x0,
+        bounds=(lo, hi),
+        diff_step=0.05,
+        max_nfev=max_evaluations,
+        x_scale=1.0,
+        method="trf",
+    )
     x_best = sol.x if 0.5 * np.sum(sol.fun**2) <= 0.5 * np.sum(r0**2) else x0
     best = with_x(x_best)
     cells = evaluate(best, rows, workers, jerk)
-    return FitResult(best, {f.name: float(math.exp(v)) for f, v in zip(free, x_best, strict=True)},
-                     cells, float(np.sqrt(np.mean(r0**2))),
-                     float(np.sqrt(np.mean(residuals(cells) ** 2))), n_eval)
+    return FitResult(
+        best,
+        {f.name: float(math.exp(v)) for f, v in zip(free, x_best, strict=True)},
+        cells,
+        float(np.sqrt(np.mean(r0**2))),
+        float(np.sqrt(np.mean(residuals(cells) ** 2))),
+        n_eval,
+    )
 
 
 def format_report(cells: Sequence[CellReport], rows: Sequence[MeasuredRow]) -> str:
-    lines = [f"  {'table':5} {'sync':6} {'run':11} {'dw rpm':>6} {'F N':>5} {'overrides':34} "
-             f"{'metric':14} {'measured':>9} {'model':>9} {'error':>8} fit"]
+    lines = [
+        f"  {'table':5} {'sync':6} {'run':11} {'dw rpm':>6} {'F N':>5} {'overrides':34} "
+        f"{'metric':14} {'measured':>9} {'model':>9} {'error':>8} fit"
+    ]
     for c in cells:
         r = c.row
         ov = ";".join(f"{k.split('.')[-1]}={v:g}" for k, v in r.overrides)
         model = f"{c.model:9.4f}" if math.isfinite(c.model) else "   failed"
         err = f"{100 * c.error:+7.1f}%" if math.isfinite(c.error) else "     n/a"
-        lines.append(f"  {r.table:5} {r.synchronizer:6} {r.run:11} {r.speed_difference_rpm:6g} "
-                     f"{r.shift_force_n:5g} {ov:34} {r.metric:14} {r.value:9.4f} {model} {err} "
-                     f"{'yes' if r.fit else 'no'}")
+        lines.append(
+            f"  {r.table:5} {r.synchronizer:6} {r.run:11} {r.speed_difference_rpm:6g} "
+            f"{r.shift_force_n:5g} {ov:34} {r.metric:14} {r.value:9.4f} {model} {err} "
+            f"{'yes' if r.fit else 'no'}"
+        )
     skipped = [r for r in rows if not r.runnable]
     if skipped:
-        lines.append(f"  ({len(skipped)} rows not runnable here: "
-                     f"{', '.join(sorted({r.run for r in skipped}))})")
+        lines.append(
+            f"  ({len(skipped)} rows not runnable here: "
+            f"{', '.join(sorted({r.run for r in skipped}))})"
+        )
     errs = [abs(c.error) for c in cells if c.row.fit and math.isfinite(c.error)]
     if errs:
         within = sum(e <= 0.2 for e in errs)
-        lines.append(f"  fit rows: {within}/{len(errs)} within +-20 %, max |error| "
-                     f"{100 * max(errs):.1f} %, rms {100 * math.sqrt(np.mean(np.square(errs))):.1f} %")
+        lines.append(
+            f"  fit rows: {within}/{len(errs)} within +-20 %, max |error| "
+            f"{100 * max(errs):.1f} %, rms {100 * math.sqrt(np.mean(np.square(errs))):.1f} %"
+        )
     return "\n".join(lines)

@@ -30,12 +30,18 @@ RPM = 2.0 * math.pi / 60.0
 def trace_from_records(rec: np.ndarray) -> ShiftTrace:
     """Convert plant records (columns ``model.R_*``) into a :class:`ShiftTrace`."""
     return ShiftTrace(
-        time_s=rec[:, m.R_T].copy(), sleeve_position_m=rec[:, m.R_X].copy(),
-        sleeve_velocity_m_s=rec[:, m.R_V].copy(), shift_force_n=rec[:, m.R_F].copy(),
-        vehicle_accel_m_s2=rec[:, m.R_ACC].copy(), motor_speed_rad_s=rec[:, m.R_WM].copy(),
-        output_shaft_speed_rad_s=rec[:, m.R_WS].copy(), vehicle_speed_m_s=rec[:, m.R_VV].copy(),
-        motor_torque_nm=rec[:, m.R_TM].copy(), sync_stage=rec[:, m.R_STAGE].copy(),
-        friction_work_j=rec[:, m.R_WFR].copy(), spring_torque_nm=rec[:, m.R_TSP].copy(),
+        time_s=rec[:, m.R_T].copy(),
+        sleeve_position_m=rec[:, m.R_X].copy(),
+        sleeve_velocity_m_s=rec[:, m.R_V].copy(),
+        shift_force_n=rec[:, m.R_F].copy(),
+        vehicle_accel_m_s2=rec[:, m.R_ACC].copy(),
+        motor_speed_rad_s=rec[:, m.R_WM].copy(),
+        output_shaft_speed_rad_s=rec[:, m.R_WS].copy(),
+        vehicle_speed_m_s=rec[:, m.R_VV].copy(),
+        motor_torque_nm=rec[:, m.R_TM].copy(),
+        sync_stage=rec[:, m.R_STAGE].copy(),
+        friction_work_j=rec[:, m.R_WFR].copy(),
+        spring_torque_nm=rec[:, m.R_TSP].copy(),
         speed_difference_rad_s=rec[:, m.R_DW].copy(),
     )
 
@@ -57,8 +63,10 @@ class RunResult:
 
 
 def metric_config(params: PlantParams) -> MetricConfig:
-    return MetricConfig(neutral_band_m=params.sleeve.neutral_band_m,
-                        engaged_position_m=params.sleeve.engaged_detect_m)
+    return MetricConfig(
+        neutral_band_m=params.sleeve.neutral_band_m,
+        engaged_position_m=params.sleeve.engaged_detect_m,
+    )
 
 
 def run_engagement(
@@ -76,9 +84,15 @@ def run_engagement(
 ) -> RunResult:
     """Engagement from neutral with constant force (Section 4). Stops ``settle_s`` after the
     gear is engaged, or at ``timeout_s`` (then t_s is NaN)."""
-    plant = Plant(params, synchronizer, initial_gear=0, vehicle_speed_m_s=vehicle_speed_m_s,
-                  speed_difference_rad_s=speed_difference_rad_s, target_gear=target_gear,
-                  record_every_s=record_every_s)
+    plant = Plant(
+        params,
+        synchronizer,
+        initial_gear=0,
+        vehicle_speed_m_s=vehicle_speed_m_s,
+        speed_difference_rad_s=speed_difference_rad_s,
+        target_gear=target_gear,
+        record_every_s=record_every_s,
+    )
     sign = 1.0 if target_gear == 2 else -1.0
     inputs = PlantInputs(sign * shift_force_n, True, MotorMode.TORQUE, 0.0, 0.0)
     plant.apply_inputs(inputs)
@@ -119,8 +133,14 @@ def run_whole_shift(
     residual speed difference at engagement is the threshold (30 rpm, as in the paper).
     """
     pt = params.powertrain
-    plant = Plant(params, synchronizer, initial_gear=1, vehicle_speed_m_s=vehicle_speed_m_s,
-                  motor_torque_nm=drive_torque_nm, record_every_s=record_every_s)
+    plant = Plant(
+        params,
+        synchronizer,
+        initial_gear=1,
+        vehicle_speed_m_s=vehicle_speed_m_s,
+        motor_torque_nm=drive_torque_nm,
+        record_every_s=record_every_s,
+    )
     phase = "pre"
     t_phase = 0.0
     n_max = round(timeout_s / TICK_S)
@@ -146,8 +166,9 @@ def run_whole_shift(
                 phase, t_phase = "speed_sync", t
         if phase == "speed_sync":
             target_speed = (x[m.W_S] + sync_threshold_rad_s) * pt.gear2_ratio
-            inp = PlantInputs(_hold_neutral(x, disengage_force_n), True, MotorMode.SPEED, 0.0,
-                              target_speed)
+            inp = PlantInputs(
+                _hold_neutral(x, disengage_force_n), True, MotorMode.SPEED, 0.0, target_speed
+            )
             dw = x[m.W_G] / pt.gear2_ratio - x[m.W_S]
             if abs(dw - sync_threshold_rad_s) <= 0.03 * max(abs(sync_threshold_rad_s), 0.5):
                 settled += 1

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from plant_sim.driver import RPM, run_engagement, run_whole_shift
-from plant_sim.metrics import JerkEvaluation, MetricConfig, ShiftTrace
+from plant_sim.metrics import DEFAULT_JERK, JerkEvaluation, MetricConfig, ShiftTrace
 from plant_sim.params import PlantParams, params_from_dict, params_to_dict, with_overrides
 
 
@@ -34,7 +34,7 @@ class PointSpec:
     overrides: tuple[tuple[str, float], ...] = ()
     label: str = ""
     swept_value: float = float("nan")
-    jerk: JerkEvaluation = JerkEvaluation()
+    jerk: JerkEvaluation = DEFAULT_JERK
     keep_trace: bool = False
 
 
@@ -48,21 +48,36 @@ class PointResult:
 def run_point(spec: PointSpec) -> PointResult:
     """Run one point (picklable, no shared state)."""
     params = with_overrides(params_from_dict(spec.params), dict(spec.overrides))
-    cfg = MetricConfig(neutral_band_m=params.sleeve.neutral_band_m,
-                       engaged_position_m=params.sleeve.engaged_detect_m, jerk=spec.jerk)
+    cfg = MetricConfig(
+        neutral_band_m=params.sleeve.neutral_band_m,
+        engaged_position_m=params.sleeve.engaged_detect_m,
+        jerk=spec.jerk,
+    )
     if spec.run == "engagement":
-        res = run_engagement(params, spec.synchronizer, spec.speed_difference_rpm * RPM,
-                             spec.shift_force_n, metric_config_override=cfg)
+        res = run_engagement(
+            params,
+            spec.synchronizer,
+            spec.speed_difference_rpm * RPM,
+            spec.shift_force_n,
+            metric_config_override=cfg,
+        )
     else:
-        res = run_whole_shift(params, spec.synchronizer, shift_force_n=spec.shift_force_n,
-                              sync_threshold_rad_s=spec.speed_difference_rpm * RPM,
-                              metric_config_override=cfg)
+        res = run_whole_shift(
+            params,
+            spec.synchronizer,
+            shift_force_n=spec.shift_force_n,
+            sync_threshold_rad_s=spec.speed_difference_rpm * RPM,
+            metric_config_override=cfg,
+        )
     return PointResult(spec, res.metrics.as_dict(), res.trace if spec.keep_trace else None)
 
 
-def map_points(specs: Sequence[PointSpec], workers: int | None = None,
-               progress: Callable[[int], None] | None = None,
-               executor: Executor | None = None) -> list[PointResult]:
+def map_points(
+    specs: Sequence[PointSpec],
+    workers: int | None = None,
+    progress: Callable[[int], None] | None = None,
+    executor: Executor | None = None,
+) -> list[PointResult]:
     """Run points in parallel (``workers`` processes, default all cores), order preserved."""
     workers = workers or os.cpu_count() or 1
     if workers <= 1 or len(specs) <= 1:
@@ -108,27 +123,53 @@ class Sweep:
 # Table 5 is run at 150 N (Section 3.3), Table 6 at 0.12 kg*m^2 (its t_s sit below Table 5's
 # 0.13 column). The same conditions are in plant_sim/data/paper_tables.csv for calibration.
 SWEEPS: dict[str, Sweep] = {
-    "compare": Sweep("compare", "Table 2: traditional vs spring-based (30 rpm, 150 N, whole shift)",
-                     "synchronizer", "-", (0.0, 1.0),
-                     overrides=(("powertrain.em_inertia_kg_m2", 0.12),),
-                     paper_trend="spring-based: shorter t_s and t_p, lower jerk (8.5561 -> 6.2900)",
-                     note="engage jerk: leaving neutral to engaged + 0.1 s (the synchronizer's "
-                     "shock, compared with the paper's figures); max|jerk| covers the whole "
-                     "shift incl. torque ramps and the spring release on disengagement",
-                     synchronizers=("cone", "spring"), run="whole_shift"),
-    "stiffness": Sweep("stiffness", "Table 3: torque-spring stiffness", "spring.spring_stiffness_nm_rad",
-                       "N*m/rad", (30.0, 40.0, 50.0, 60.0, 70.0),
-                       paper_trend="stiffness up -> t_s up, jerk down"),
-    "speed-diff": Sweep("speed-diff", "Table 4: speed difference", "speed_difference_rpm", "rpm",
-                        (20.0, 30.0, 40.0, 60.0, 90.0, 120.0),
-                        paper_trend="dw up -> t_s down, jerk up; too large -> t_s and jerk up"),
-    "inertia": Sweep("inertia", "Table 5: EM rotary inertia", "powertrain.em_inertia_kg_m2",
-                     "kg*m^2", (0.13, 0.14, 0.15, 0.16, 0.17),
-                     paper_trend="inertia up -> t_s up, jerk up"),
-    "force": Sweep("force", "Table 6: shift force", "shift_force_n", "N",
-                   (100.0, 150.0, 200.0, 250.0, 300.0),
-                   overrides=(("powertrain.em_inertia_kg_m2", 0.12),),
-                   paper_trend="force up -> t_s down, jerk up"),
+    "compare": Sweep(
+        "compare",
+        "Table 2: traditional vs spring-based (30 rpm, 150 N, whole shift)",
+        "synchronizer",
+        "-",
+        (0.0, 1.0),
+        overrides=(("powertrain.em_inertia_kg_m2", 0.12),),
+        paper_trend="spring-based: shorter t_s and t_p, lower jerk (8.5561 -> 6.2900)",
+        note="engage jerk: leaving neutral to engaged + 0.1 s (the synchronizer's "
+        "shock, compared with the paper's figures); max|jerk| covers the whole "
+        "shift incl. torque ramps and the spring release on disengagement",
+        synchronizers=("cone", "spring"),
+        run="whole_shift",
+    ),
+    "stiffness": Sweep(
+        "stiffness",
+        "Table 3: torque-spring stiffness",
+        "spring.spring_stiffness_nm_rad",
+        "N*m/rad",
+        (30.0, 40.0, 50.0, 60.0, 70.0),
+        paper_trend="stiffness up -> t_s up, jerk down",
+    ),
+    "speed-diff": Sweep(
+        "speed-diff",
+        "Table 4: speed difference",
+        "speed_difference_rpm",
+        "rpm",
+        (20.0, 30.0, 40.0, 60.0, 90.0, 120.0),
+        paper_trend="dw up -> t_s down, jerk up; too large -> t_s and jerk up",
+    ),
+    "inertia": Sweep(
+        "inertia",
+        "Table 5: EM rotary inertia",
+        "powertrain.em_inertia_kg_m2",
+        "kg*m^2",
+        (0.13, 0.14, 0.15, 0.16, 0.17),
+        paper_trend="inertia up -> t_s up, jerk up",
+    ),
+    "force": Sweep(
+        "force",
+        "Table 6: shift force",
+        "shift_force_n",
+        "N",
+        (100.0, 150.0, 200.0, 250.0, 300.0),
+        overrides=(("powertrain.em_inertia_kg_m2", 0.12),),
+        paper_trend="force up -> t_s down, jerk up",
+    ),
 }
 
 # physical range checks for swept values (user-supplied --values)
@@ -150,18 +191,33 @@ def check_sweep_value(swept: str, value: float) -> None:
         raise ValueError(f"{swept}: value must be > 0, got {value}")
 
 
-def sweep_specs(sweep: Sweep, params: PlantParams, values: Iterable[float] | None = None,
-                jerk: JerkEvaluation = JerkEvaluation(), keep_trace: bool = False) -> list[PointSpec]:
+def sweep_specs(
+    sweep: Sweep,
+    params: PlantParams,
+    values: Iterable[float] | None = None,
+    jerk: JerkEvaluation = DEFAULT_JERK,
+    keep_trace: bool = False,
+) -> list[PointSpec]:
     base = params_to_dict(params)
     specs = []
     if sweep.name == "compare":
         for syn in sweep.synchronizers:
-            specs.append(PointSpec(base, syn, sweep.run, sweep.speed_difference_rpm,
-                                   sweep.shift_force_n, sweep.overrides,
-                                   "traditional" if syn == "cone" else "spring-based",
-                                   0.0 if syn == "cone" else 1.0, jerk, keep_trace))
+            specs.append(
+                PointSpec(
+                    base,
+                    syn,
+                    sweep.run,
+                    sweep.speed_difference_rpm,
+                    sweep.shift_force_n,
+                    sweep.overrides,
+                    "traditional" if syn == "cone" else "spring-based",
+                    0.0 if syn == "cone" else 1.0,
+                    jerk,
+                    keep_trace,
+                )
+            )
         return specs
-    for v in (tuple(values) if values is not None else sweep.values):
+    for v in tuple(values) if values is not None else sweep.values:
         check_sweep_value(sweep.swept, v)
         dw, force, ov = sweep.speed_difference_rpm, sweep.shift_force_n, list(sweep.overrides)
         if sweep.swept == "speed_difference_rpm":
@@ -172,21 +228,44 @@ def sweep_specs(sweep: Sweep, params: PlantParams, values: Iterable[float] | Non
             ov.append((sweep.swept, v))
         # validate the override now: a bad value is a one-line error, not a worker traceback
         with_overrides(params, dict(ov))
-        specs.append(PointSpec(base, "spring", sweep.run, dw, force, tuple(ov),
-                               f"{v:g} {sweep.unit}", v, jerk, keep_trace))
+        specs.append(
+            PointSpec(
+                base,
+                "spring",
+                sweep.run,
+                dw,
+                force,
+                tuple(ov),
+                f"{v:g} {sweep.unit}",
+                v,
+                jerk,
+                keep_trace,
+            )
+        )
     return specs
 
 
-ROW_KEYS = ("t_s_s", "t_p_s", "jerk_max_m_s3", "jerk_engagement_max_m_s3", "work_j",
-            "impact_speed_m_s", "friction_work_j")
+ROW_KEYS = (
+    "t_s_s",
+    "t_p_s",
+    "jerk_max_m_s3",
+    "jerk_engagement_max_m_s3",
+    "work_j",
+    "impact_speed_m_s",
+    "friction_work_j",
+)
 
 
 def result_rows(sweep: Sweep, results: Sequence[PointResult]) -> list[dict[str, Any]]:
     rows = []
     for r in results:
-        row: dict[str, Any] = {"experiment": sweep.name, "label": r.spec.label,
-                               "swept": sweep.swept, "value": r.spec.swept_value,
-                               "synchronizer": r.spec.synchronizer}
+        row: dict[str, Any] = {
+            "experiment": sweep.name,
+            "label": r.spec.label,
+            "swept": sweep.swept,
+            "value": r.spec.swept_value,
+            "synchronizer": r.spec.synchronizer,
+        }
         for k in ROW_KEYS:
             row[k] = r.metrics[k]
         row["engaged"] = r.metrics["engaged"]
@@ -198,21 +277,36 @@ def format_table(sweep: Sweep, rows: Sequence[dict[str, Any]]) -> str:
     head = f"{sweep.title}\n  paper: {sweep.paper_trend}\n"
     if sweep.note:
         head += f"  note: {sweep.note}\n"
-    cols = ("t_s [s]", "t_p [s]", "max|jerk| [m/s^3]", "engage jerk", "W [J]", "impact [m/s]",
-            "W_fric [J]")
+    cols = (
+        "t_s [s]",
+        "t_p [s]",
+        "max|jerk| [m/s^3]",
+        "engage jerk",
+        "W [J]",
+        "impact [m/s]",
+        "W_fric [J]",
+    )
     lines = [head, f"  {'case':>14} " + " ".join(f"{c:>12}" for c in cols)]
     for row in rows:
         cells = []
         for k in ROW_KEYS:
             v = row[k]
-            cells.append(f"{v:12.4f}" if isinstance(v, float) and math.isfinite(v) else
-                         f"{'not engaged' if k == 't_s_s' else 'nan':>12}")
+            cells.append(
+                f"{v:12.4f}"
+                if isinstance(v, float) and math.isfinite(v)
+                else f"{'not engaged' if k == 't_s_s' else 'nan':>12}"
+            )
         lines.append(f"  {row['label']:>14} " + " ".join(cells))
     return "\n".join(lines)
 
 
-def write_outputs(sweep: Sweep, results: Sequence[PointResult], rows: Sequence[dict[str, Any]],
-                  out_dir: Path, jerk: JerkEvaluation) -> list[Path]:
+def write_outputs(
+    sweep: Sweep,
+    results: Sequence[PointResult],
+    rows: Sequence[dict[str, Any]],
+    out_dir: Path,
+    jerk: JerkEvaluation,
+) -> list[Path]:
     """CSV of the table, CSV of each trace, and a PNG like the paper's figures."""
     from plant_sim.metrics import evaluate_jerk
 
@@ -236,13 +330,18 @@ def write_outputs(sweep: Sweep, results: Sequence[PointResult], rows: Sequence[d
             continue
         tag = r.spec.label.replace(" ", "_").replace("*", "").replace("/", "_")
         trace_path = out_dir / f"{sweep.name}_{tag}_trace.csv"
-        cols = {"time_s": tr.time_s, "sleeve_position_m": tr.sleeve_position_m,
-                "sleeve_velocity_m_s": tr.sleeve_velocity_m_s, "shift_force_n": tr.shift_force_n,
-                "motor_speed_rad_s": tr.motor_speed_rad_s,
-                "output_shaft_speed_rad_s": tr.output_shaft_speed_rad_s,
-                "vehicle_accel_m_s2": tr.vehicle_accel_m_s2, "sync_stage": tr.sync_stage,
-                "spring_torque_nm": tr.spring_torque_nm,
-                "speed_difference_rad_s": tr.speed_difference_rad_s}
+        cols = {
+            "time_s": tr.time_s,
+            "sleeve_position_m": tr.sleeve_position_m,
+            "sleeve_velocity_m_s": tr.sleeve_velocity_m_s,
+            "shift_force_n": tr.shift_force_n,
+            "motor_speed_rad_s": tr.motor_speed_rad_s,
+            "output_shaft_speed_rad_s": tr.output_shaft_speed_rad_s,
+            "vehicle_accel_m_s2": tr.vehicle_accel_m_s2,
+            "sync_stage": tr.sync_stage,
+            "spring_torque_nm": tr.spring_torque_nm,
+            "speed_difference_rad_s": tr.speed_difference_rad_s,
+        }
         step = max(1, len(tr.time_s) // 5000)
         with open(trace_path, "w", newline="") as fh:
             w = csv.writer(fh)
@@ -261,9 +360,12 @@ def write_outputs(sweep: Sweep, results: Sequence[PointResult], rows: Sequence[d
     axes[3].set_ylabel("vehicle jerk [m/s^3]")
     axes[3].set_xlabel("time [s]")
     axes[0].legend(fontsize=8)
-    axes[0].set_title(sweep.title + f"\n(jerk: {jerk.sample_rate_hz:g} Hz, Butterworth "
-                      f"{jerk.filter_order} @ {jerk.cutoff_hz:g} Hz, "
-                      f"{'zero-phase' if jerk.zero_phase else 'causal'})", fontsize=9)
+    axes[0].set_title(
+        sweep.title + f"\n(jerk: {jerk.sample_rate_hz:g} Hz, Butterworth "
+        f"{jerk.filter_order} @ {jerk.cutoff_hz:g} Hz, "
+        f"{'zero-phase' if jerk.zero_phase else 'causal'})",
+        fontsize=9,
+    )
     for ax in axes:
         ax.grid(True, alpha=0.3)
     png = out_dir / f"{sweep.name}.png"
@@ -281,10 +383,15 @@ class SweepOutcome:
     results: list[PointResult] = field(default_factory=list)
 
 
-def run_sweep(name: str, params: PlantParams, values: Iterable[float] | None = None,
-              workers: int | None = None, jerk: JerkEvaluation = JerkEvaluation(),
-              keep_traces: bool = False,
-              progress: Callable[[int], None] | None = None) -> SweepOutcome:
+def run_sweep(
+    name: str,
+    params: PlantParams,
+    values: Iterable[float] | None = None,
+    workers: int | None = None,
+    jerk: JerkEvaluation = DEFAULT_JERK,
+    keep_traces: bool = False,
+    progress: Callable[[int], None] | None = None,
+) -> SweepOutcome:
     sweep = SWEEPS[name]
     specs = sweep_specs(sweep, params, values, jerk, keep_traces)
     results = map_points(specs, workers, progress)

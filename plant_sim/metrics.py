@@ -55,13 +55,17 @@ class ShiftTrace:
             return np.array([getattr(o, name) for o in outputs], dtype=float)
 
         return ShiftTrace(
-            time_s=col("time_s"), sleeve_position_m=col("sleeve_position_m"),
+            time_s=col("time_s"),
+            sleeve_position_m=col("sleeve_position_m"),
             sleeve_velocity_m_s=col("sleeve_velocity_m_s"),
-            shift_force_n=col("shift_force_actual_n"), vehicle_accel_m_s2=col("vehicle_accel_m_s2"),
+            shift_force_n=col("shift_force_actual_n"),
+            vehicle_accel_m_s2=col("vehicle_accel_m_s2"),
             motor_speed_rad_s=col("motor_speed_rad_s"),
             output_shaft_speed_rad_s=col("output_shaft_speed_rad_s"),
-            vehicle_speed_m_s=col("vehicle_speed_m_s"), motor_torque_nm=col("motor_torque_nm"),
-            sync_stage=col("sync_stage"), friction_work_j=col("friction_work_j"),
+            vehicle_speed_m_s=col("vehicle_speed_m_s"),
+            motor_torque_nm=col("motor_torque_nm"),
+            sync_stage=col("sync_stage"),
+            friction_work_j=col("friction_work_j"),
             spring_torque_nm=col("spring_torque_nm"),
             speed_difference_rad_s=col("speed_difference_rad_s"),
         )
@@ -80,9 +84,14 @@ class JerkEvaluation:
         if not (math.isfinite(self.sample_rate_hz) and self.sample_rate_hz > 0):
             raise ValueError(f"sample_rate_hz must be > 0, got {self.sample_rate_hz}")
         if not (math.isfinite(self.cutoff_hz) and 0 < self.cutoff_hz < self.sample_rate_hz / 2):
-            raise ValueError(f"cutoff_hz must be within (0, sample_rate_hz/2), got {self.cutoff_hz}")
+            raise ValueError(
+                f"cutoff_hz must be within (0, sample_rate_hz/2), got {self.cutoff_hz}"
+            )
         if self.filter_order < 1:
             raise ValueError(f"filter_order must be >= 1, got {self.filter_order}")
+
+
+DEFAULT_JERK = JerkEvaluation()
 
 
 @dataclass(frozen=True)
@@ -91,7 +100,7 @@ class MetricConfig:
 
     neutral_band_m: float = 0.3e-3  # |x| below this is neutral
     engaged_position_m: float = 9.8e-3  # |x| at or above this is engaged
-    jerk: JerkEvaluation = JerkEvaluation()
+    jerk: JerkEvaluation = DEFAULT_JERK
     engagement_post_s: float = 0.1  # the engagement jerk window ends this long after engaged
 
 
@@ -111,24 +120,27 @@ class ShiftMetrics:
 
     def as_dict(self) -> dict[str, float | bool]:
         return {
-            "t_s_s": self.t_s_s, "t_p_s": self.t_p_s, "jerk_max_m_s3": self.jerk_max_m_s3,
+            "t_s_s": self.t_s_s,
+            "t_p_s": self.t_p_s,
+            "jerk_max_m_s3": self.jerk_max_m_s3,
             "jerk_engagement_max_m_s3": self.jerk_engagement_max_m_s3,
-            "work_j": self.work_j, "impact_speed_m_s": self.impact_speed_m_s,
+            "work_j": self.work_j,
+            "impact_speed_m_s": self.impact_speed_m_s,
             "first_contact_speed_m_s": self.first_contact_speed_m_s,
-            "friction_work_j": self.friction_work_j, "engaged": self.engaged,
+            "friction_work_j": self.friction_work_j,
+            "engaged": self.engaged,
         }
 
 
-def evaluate_jerk(time_s: np.ndarray, accel_m_s2: np.ndarray,
-                  evaluation: JerkEvaluation = JerkEvaluation()) -> tuple[np.ndarray, np.ndarray,
-                                                                         np.ndarray]:
+def evaluate_jerk(
+    time_s: np.ndarray, accel_m_s2: np.ndarray, evaluation: JerkEvaluation = DEFAULT_JERK
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(time, filtered accel, jerk) on the evaluation grid."""
     dt = 1.0 / evaluation.sample_rate_hz
     t = np.arange(time_s[0], time_s[-1] + 0.5 * dt, dt)
     t = t[t <= time_s[-1]]
     a = np.interp(t, time_s, accel_m_s2)
-    b, a_coef = butter(evaluation.filter_order, evaluation.cutoff_hz,
-                       fs=evaluation.sample_rate_hz)
+    b, a_coef = butter(evaluation.filter_order, evaluation.cutoff_hz, fs=evaluation.sample_rate_hz)
     if evaluation.zero_phase and len(a) > 3 * (evaluation.filter_order + 1):
         a_f = filtfilt(b, a_coef, a, padtype="odd")
     else:
@@ -138,9 +150,11 @@ def evaluate_jerk(time_s: np.ndarray, accel_m_s2: np.ndarray,
     return t, a_f, jerk
 
 
-def compute_metrics(trace: ShiftTrace, target_gear: int,
-                    config: MetricConfig = MetricConfig()) -> ShiftMetrics:
+def compute_metrics(
+    trace: ShiftTrace, target_gear: int, config: MetricConfig | None = None
+) -> ShiftMetrics:
     """Metrics of one shift towards ``target_gear`` (1: negative x, 2: positive x)."""
+    config = config or MetricConfig()
     t = np.asarray(trace.time_s, dtype=float)
     sign = 1.0 if target_gear == 2 else -1.0
     u = sign * np.asarray(trace.sleeve_position_m, dtype=float)
@@ -182,8 +196,13 @@ def compute_metrics(trace: ShiftTrace, target_gear: int,
     if trace.friction_work_j is not None and len(trace.friction_work_j):
         fw = float(trace.friction_work_j[-1] - trace.friction_work_j[0])
     return ShiftMetrics(
-        t_s_s=t_s, t_p_s=t_p, jerk_max_m_s3=float(np.max(np.abs(jerk))) if jerk.size else nan,
+        t_s_s=t_s,
+        t_p_s=t_p,
+        jerk_max_m_s3=float(np.max(np.abs(jerk))) if jerk.size else nan,
         jerk_engagement_max_m_s3=jerk_eng,
-        work_j=work, impact_speed_m_s=impact, first_contact_speed_m_s=first_contact,
-        friction_work_j=fw, engaged=bool(engaged_idx.size),
+        work_j=work,
+        impact_speed_m_s=impact,
+        first_contact_speed_m_s=first_contact,
+        friction_work_j=fw,
+        engaged=bool(engaged_idx.size),
     )

@@ -44,74 +44,289 @@ D_ACCEL, D_STAGE, D_GEAR, D_SPRING_T, D_CONE_T, D_EPOT, D_DW, D_RING_FN, D_DOG_F
 ND = 9
 
 # ---------------------------------------------------------------- recorded trace columns
-(R_T, R_X, R_V, R_F, R_WM, R_TM, R_WS, R_VV, R_ACC, R_STAGE, R_GEAR, R_TSP, R_TCONE,
- R_WSH, R_WFR, R_WCN, R_DW, R_EPOT) = range(18)
+(
+    R_T,
+    R_X,
+    R_V,
+    R_F,
+    R_WM,
+    R_TM,
+    R_WS,
+    R_VV,
+    R_ACC,
+    R_STAGE,
+    R_GEAR,
+    R_TSP,
+    R_TCONE,
+    R_WSH,
+    R_WFR,
+    R_WCN,
+    R_DW,
+    R_EPOT,
+) = range(18)
 NREC = 18
 
 SYNC_SPRING, SYNC_CONE = 0, 1
 METHOD_SYMPLECTIC_EULER, METHOD_RK4 = 0, 1
 
 # ---------------------------------------------------------------- packed parameter vector p
-_P_NAMES = (
-    "jm jg js jd jw jv i1 i2 i0 k1 c1 k2 c2 k3 c3 k4 c4 cg cd "
-    "mass r f cdA rho grade g "
-    "ms cs det_f det_w u_r0 u_d0 u_stop u_det band k_end c_end N n beta hch hchd Rr Rd cr cd_cl "
-    "k_sg c_sg k_sd c_sd d_ramp mu_r mu_d mu_fl v_eps "
-    "jr_sp k_sp c_sp lim k_lim c_lim doff "
-    "jr_cone idx k_lug c_lug mu_c Rc alpha f_ps u_ps w_eps "
-    "f_max tau_act t_max p_max tau_inv kp ki"
-).split()
+_P_NAMES = [
+    "jm",
+    "jg",
+    "js",
+    "jd",
+    "jw",
+    "jv",
+    "i1",
+    "i2",
+    "i0",
+    "k1",
+    "c1",
+    "k2",
+    "c2",
+    "k3",
+    "c3",
+    "k4",
+    "c4",
+    "cg",
+    "cd",
+    "mass",
+    "r",
+    "f",
+    "cdA",
+    "rho",
+    "grade",
+    "g",
+    "ms",
+    "cs",
+    "det_f",
+    "det_w",
+    "u_r0",
+    "u_d0",
+    "u_stop",
+    "u_det",
+    "band",
+    "k_end",
+    "c_end",
+    "N",
+    "n",
+    "beta",
+    "hch",
+    "hchd",
+    "Rr",
+    "Rd",
+    "cr",
+    "cd_cl",
+    "k_sg",
+    "c_sg",
+    "k_sd",
+    "c_sd",
+    "d_ramp",
+    "mu_r",
+    "mu_d",
+    "mu_fl",
+    "v_eps",
+    "jr_sp",
+    "k_sp",
+    "c_sp",
+    "lim",
+    "k_lim",
+    "c_lim",
+    "doff",
+    "jr_cone",
+    "idx",
+    "k_lug",
+    "c_lug",
+    "mu_c",
+    "Rc",
+    "alpha",
+    "f_ps",
+    "u_ps",
+    "w_eps",
+    "f_max",
+    "tau_act",
+    "t_max",
+    "p_max",
+    "tau_inv",
+    "kp",
+    "ki",
+]
 P = {name: i for i, name in enumerate(_P_NAMES)}
 NP = len(_P_NAMES)
-(P_JM, P_JG, P_JS, P_JD, P_JW, P_JV, P_I1, P_I2, P_I0, P_K1, P_C1, P_K2, P_C2, P_K3, P_C3, P_K4,
- P_C4, P_CG, P_CD, P_MASS, P_R, P_F, P_CDA, P_RHO, P_GRADE, P_G, P_MS, P_CS, P_DETF, P_DETW,
- P_UR0, P_UD0, P_USTOP, P_UDET, P_BAND, P_KEND, P_CEND, P_N, P_EXP, P_BETA, P_HCH, P_HCHD, P_RR, P_RD, P_CR,
- P_CDCL, P_KSG, P_CSG, P_KSD, P_CSD, P_DRAMP, P_MUR, P_MUD, P_MUFL, P_VEPS, P_JRSP, P_KSP,
- P_CSP, P_LIM, P_KLIM, P_CLIM, P_DOFF, P_JRCONE, P_IDX, P_KLUG, P_CLUG, P_MUC, P_RC, P_ALPHA, P_FPS,
- P_UPS, P_WEPS, P_FMAX, P_TAUACT, P_TMAX, P_PMAX, P_TAUINV, P_KP, P_KI) = range(NP)
+(
+    P_JM,
+    P_JG,
+    P_JS,
+    P_JD,
+    P_JW,
+    P_JV,
+    P_I1,
+    P_I2,
+    P_I0,
+    P_K1,
+    P_C1,
+    P_K2,
+    P_C2,
+    P_K3,
+    P_C3,
+    P_K4,
+    P_C4,
+    P_CG,
+    P_CD,
+    P_MASS,
+    P_R,
+    P_F,
+    P_CDA,
+    P_RHO,
+    P_GRADE,
+    P_G,
+    P_MS,
+    P_CS,
+    P_DETF,
+    P_DETW,
+    P_UR0,
+    P_UD0,
+    P_USTOP,
+    P_UDET,
+    P_BAND,
+    P_KEND,
+    P_CEND,
+    P_N,
+    P_EXP,
+    P_BETA,
+    P_HCH,
+    P_HCHD,
+    P_RR,
+    P_RD,
+    P_CR,
+    P_CDCL,
+    P_KSG,
+    P_CSG,
+    P_KSD,
+    P_CSD,
+    P_DRAMP,
+    P_MUR,
+    P_MUD,
+    P_MUFL,
+    P_VEPS,
+    P_JRSP,
+    P_KSP,
+    P_CSP,
+    P_LIM,
+    P_KLIM,
+    P_CLIM,
+    P_DOFF,
+    P_JRCONE,
+    P_IDX,
+    P_KLUG,
+    P_CLUG,
+    P_MUC,
+    P_RC,
+    P_ALPHA,
+    P_FPS,
+    P_UPS,
+    P_WEPS,
+    P_FMAX,
+    P_TAUACT,
+    P_TMAX,
+    P_PMAX,
+    P_TAUINV,
+    P_KP,
+    P_KI,
+) = range(NP)
 
 
 def pack_params(params: PlantParams) -> np.ndarray:
     """Flatten :class:`PlantParams` into the float vector the compiled kernel reads."""
-    pt, veh, sl, sp, cn = params.powertrain, params.vehicle, params.sleeve, params.spring, params.cone
+    pt, veh, sl, sp, cn = (
+        params.powertrain,
+        params.vehicle,
+        params.sleeve,
+        params.spring,
+        params.cone,
+    )
     act, inv = params.actuator, params.inverter
     jv = veh.mass_kg * veh.wheel_radius_m**2 + veh.tyre_inertia_kg_m2
     values = {
-        "jm": pt.em_inertia_kg_m2, "jg": pt.input_inertia_kg_m2, "js": pt.output_inertia_kg_m2,
-        "jd": pt.final_drive_inertia_kg_m2, "jw": pt.wheel_inertia_kg_m2, "jv": jv,
-        "i1": pt.gear1_ratio, "i2": pt.gear2_ratio, "i0": pt.final_drive_ratio,
-        "k1": pt.input_shaft_stiffness_nm_rad, "c1": pt.input_shaft_damping_nm_s_rad,
-        "k2": pt.output_shaft_stiffness_nm_rad, "c2": pt.output_shaft_damping_nm_s_rad,
-        "k3": pt.half_shaft_stiffness_nm_rad, "c3": pt.half_shaft_damping_nm_s_rad,
-        "k4": pt.tyre_stiffness_nm_rad, "c4": pt.tyre_damping_nm_s_rad,
-        "cg": pt.em_drag_nm_s_rad, "cd": pt.final_drive_drag_nm_s_rad,
-        "mass": veh.mass_kg, "r": veh.wheel_radius_m, "f": veh.rolling_resistance_coeff,
-        "cdA": veh.drag_coeff * veh.frontal_area_m2, "rho": veh.air_density_kg_m3,
-        "grade": veh.grade_rad, "g": veh.gravity_m_s2,
-        "ms": sl.mass_kg, "cs": sl.axial_damping_n_s_m, "det_f": sl.detent_peak_force_n,
-        "det_w": sl.detent_width_m, "u_r0": sl.ring_entry_m, "u_d0": sl.dog_entry_m,
-        "u_stop": sl.engaged_position_m, "u_det": sl.engaged_detect_m, "band": sl.neutral_band_m,
-        "k_end": sl.end_stop_stiffness_n_m, "c_end": sl.end_stop_damping_n_s_m,
-        "N": float(sl.teeth), "n": sl.contact_exponent, "beta": sl.chamfer_half_angle_rad,
-        "hch": sl.chamfer_depth_m, "hchd": sl.dog_chamfer_depth_m,
-        "Rr": sl.ring_contact_radius_m, "Rd": sl.dog_contact_radius_m,
-        "cr": sl.ring_clearance_m, "cd_cl": sl.dog_clearance_m,
-        "k_sg": sl.ring_contact_stiffness_n_m, "c_sg": sl.ring_contact_damping_n_s_m,
-        "k_sd": sl.dog_contact_stiffness_n_m, "c_sd": sl.dog_contact_damping_n_s_m,
-        "d_ramp": sl.damping_ramp_m, "mu_r": sl.ring_chamfer_friction,
-        "mu_d": sl.dog_chamfer_friction, "mu_fl": sl.flank_friction,
+        "jm": pt.em_inertia_kg_m2,
+        "jg": pt.input_inertia_kg_m2,
+        "js": pt.output_inertia_kg_m2,
+        "jd": pt.final_drive_inertia_kg_m2,
+        "jw": pt.wheel_inertia_kg_m2,
+        "jv": jv,
+        "i1": pt.gear1_ratio,
+        "i2": pt.gear2_ratio,
+        "i0": pt.final_drive_ratio,
+        "k1": pt.input_shaft_stiffness_nm_rad,
+        "c1": pt.input_shaft_damping_nm_s_rad,
+        "k2": pt.output_shaft_stiffness_nm_rad,
+        "c2": pt.output_shaft_damping_nm_s_rad,
+        "k3": pt.half_shaft_stiffness_nm_rad,
+        "c3": pt.half_shaft_damping_nm_s_rad,
+        "k4": pt.tyre_stiffness_nm_rad,
+        "c4": pt.tyre_damping_nm_s_rad,
+        "cg": pt.em_drag_nm_s_rad,
+        "cd": pt.final_drive_drag_nm_s_rad,
+        "mass": veh.mass_kg,
+        "r": veh.wheel_radius_m,
+        "f": veh.rolling_resistance_coeff,
+        "cdA": veh.drag_coeff * veh.frontal_area_m2,
+        "rho": veh.air_density_kg_m3,
+        "grade": veh.grade_rad,
+        "g": veh.gravity_m_s2,
+        "ms": sl.mass_kg,
+        "cs": sl.axial_damping_n_s_m,
+        "det_f": sl.detent_peak_force_n,
+        "det_w": sl.detent_width_m,
+        "u_r0": sl.ring_entry_m,
+        "u_d0": sl.dog_entry_m,
+        "u_stop": sl.engaged_position_m,
+        "u_det": sl.engaged_detect_m,
+        "band": sl.neutral_band_m,
+        "k_end": sl.end_stop_stiffness_n_m,
+        "c_end": sl.end_stop_damping_n_s_m,
+        "N": float(sl.teeth),
+        "n": sl.contact_exponent,
+        "beta": sl.chamfer_half_angle_rad,
+        "hch": sl.chamfer_depth_m,
+        "hchd": sl.dog_chamfer_depth_m,
+        "Rr": sl.ring_contact_radius_m,
+        "Rd": sl.dog_contact_radius_m,
+        "cr": sl.ring_clearance_m,
+        "cd_cl": sl.dog_clearance_m,
+        "k_sg": sl.ring_contact_stiffness_n_m,
+        "c_sg": sl.ring_contact_damping_n_s_m,
+        "k_sd": sl.dog_contact_stiffness_n_m,
+        "c_sd": sl.dog_contact_damping_n_s_m,
+        "d_ramp": sl.damping_ramp_m,
+        "mu_r": sl.ring_chamfer_friction,
+        "mu_d": sl.dog_chamfer_friction,
+        "mu_fl": sl.flank_friction,
         "v_eps": sl.friction_speed_m_s,
-        "jr_sp": sp.ring_inertia_kg_m2, "k_sp": sp.spring_stiffness_nm_rad,
-        "c_sp": sp.spring_damping_nm_s_rad, "lim": sp.limiter_angle_rad,
-        "k_lim": sp.limiter_stiffness_nm_rad, "c_lim": sp.limiter_damping_nm_s_rad,
+        "jr_sp": sp.ring_inertia_kg_m2,
+        "k_sp": sp.spring_stiffness_nm_rad,
+        "c_sp": sp.spring_damping_nm_s_rad,
+        "lim": sp.limiter_angle_rad,
+        "k_lim": sp.limiter_stiffness_nm_rad,
+        "c_lim": sp.limiter_damping_nm_s_rad,
         "doff": sp.dog_offset_fraction * math.pi / sl.teeth,
-        "jr_cone": cn.ring_inertia_kg_m2, "idx": cn.index_angle_rad,
-        "k_lug": cn.lug_stiffness_nm_rad, "c_lug": cn.lug_damping_nm_s_rad,
-        "mu_c": cn.cone_friction_coeff, "Rc": cn.cone_radius_m, "alpha": cn.cone_half_angle_rad,
-        "f_ps": cn.presync_force_n, "u_ps": cn.presync_start_m, "w_eps": cn.friction_speed_rad_s,
-        "f_max": act.force_limit_n, "tau_act": act.time_constant_s,
-        "t_max": inv.torque_limit_nm, "p_max": inv.power_limit_w, "tau_inv": inv.time_constant_s,
-        "kp": inv.speed_kp_nm_s_rad, "ki": inv.speed_ki_nm_rad,
+        "jr_cone": cn.ring_inertia_kg_m2,
+        "idx": cn.index_angle_rad,
+        "k_lug": cn.lug_stiffness_nm_rad,
+        "c_lug": cn.lug_damping_nm_s_rad,
+        "mu_c": cn.cone_friction_coeff,
+        "Rc": cn.cone_radius_m,
+        "alpha": cn.cone_half_angle_rad,
+        "f_ps": cn.presync_force_n,
+        "u_ps": cn.presync_start_m,
+        "w_eps": cn.friction_speed_rad_s,
+        "f_max": act.force_limit_n,
+        "tau_act": act.time_constant_s,
+        "t_max": inv.torque_limit_nm,
+        "p_max": inv.power_limit_w,
+        "tau_inv": inv.time_constant_s,
+        "kp": inv.speed_kp_nm_s_rad,
+        "ki": inv.speed_ki_nm_rad,
     }
     p = np.empty(NP)
     for name, i in P.items():
@@ -137,8 +352,9 @@ def _pen_force(delta: float, delta_dot: float, k: float, c: float, n: float, ram
 
 
 @njit(cache=True)
-def _tooth_contact(z, zdot, phi, phidot, radius, clear, pitch, k, c, n, ramp, beta, hch, mu_ch,
-                   mu_fl, v_eps):
+def _tooth_contact(
+    z, zdot, phi, phidot, radius, clear, pitch, k, c, n, ramp, beta, hch, mu_ch, mu_fl, v_eps
+):
     """Contact of the sleeve teeth with one toothed part (guide/blocking ring or dog gear).
 
     z: axial depth of the sleeve past the part's gap entry [m] (< 0: in front of it);
@@ -169,14 +385,26 @@ def _tooth_contact(z, zdot, phi, phidot, radius, clear, pitch, k, c, n, ramp, be
         if on_top:
             fn = _pen_force(delta, zdot * sb, k, c, n, ramp)
             ff = mu_ch * fn * math.tanh(sig * sdot / v_eps)  # sliding across the top
-            return (-fn * sb, -sig * ff, ff * sig * sdot,
-                    k * delta ** (n + 1.0) / (n + 1.0), fn, 1.0)
+            return (
+                -fn * sb,
+                -sig * ff,
+                ff * sig * sdot,
+                k * delta ** (n + 1.0) / (n + 1.0),
+                fn,
+                1.0,
+            )
         ddot = zdot * sb + sig * sdot * cb
         fn = _pen_force(delta, ddot, k, c, n, ramp)
         v_t = zdot * cb - sig * sdot * sb  # sliding speed along the face
         ff = mu_ch * fn * math.tanh(v_t / v_eps)
-        return (-fn * sb - ff * cb, -sig * fn * cb + sig * ff * sb, ff * v_t,
-                k * delta ** (n + 1.0) / (n + 1.0), fn, 1.0)
+        return (
+            -fn * sb - ff * cb,
+            -sig * fn * cb + sig * ff * sb,
+            ff * v_t,
+            k * delta ** (n + 1.0) / (n + 1.0),
+            fn,
+            1.0,
+        )
     # flank on flank inside the gap: circumferential collision, axial flank friction
     fn = _pen_force(overlap, sig * sdot, k, c, n, ramp)
     ff = mu_fl * fn * math.tanh(zdot / v_eps)
@@ -243,13 +471,14 @@ def derivs(x, u, p, syn, dx, diag):
     t2 = p[P_K2] * tw2 + p[P_C2] * (x[W_S] - i0 * x[W_D])
     t3 = p[P_K3] * tw3 + p[P_C3] * (x[W_D] - x[W_W])
     t4 = p[P_K4] * tw4 + p[P_C4] * (x[W_W] - x[W_V])
-    epot += 0.5 * (p[P_K1] * tw1 * tw1 + p[P_K2] * tw2 * tw2 + p[P_K3] * tw3 * tw3
-                   + p[P_K4] * tw4 * tw4)
+    epot += 0.5 * (
+        p[P_K1] * tw1 * tw1 + p[P_K2] * tw2 * tw2 + p[P_K3] * tw3 * tw3 + p[P_K4] * tw4 * tw4
+    )
     r = p[P_R]
     v_veh = x[W_V] * r
-    f_res = (p[P_MASS] * p[P_G] * (p[P_F] * math.cos(p[P_GRADE]) * math.tanh(v_veh / 0.1)
-                                   + math.sin(p[P_GRADE]))
-             + 0.5 * p[P_RHO] * p[P_CDA] * v_veh * abs(v_veh))
+    f_res = p[P_MASS] * p[P_G] * (
+        p[P_F] * math.cos(p[P_GRADE]) * math.tanh(v_veh / 0.1) + math.sin(p[P_GRADE])
+    ) + 0.5 * p[P_RHO] * p[P_CDA] * v_veh * abs(v_veh)
     t_res = f_res * r
 
     # ---- synchronizer
@@ -332,14 +561,44 @@ def derivs(x, u, p, syn, dx, diag):
         w_r = x[W_R2]
         th_dg = th_d2
         w_dg = w_d2
-    cring = _tooth_contact(u_ax - p[P_UR0], u_dot, th_s - th_r, w_s - w_r, p[P_RR], p[P_CR], pitch,
-                   p[P_KSG], p[P_CSG], n_exp, p[P_DRAMP], p[P_BETA], p[P_HCH], p[P_MUR], p[P_MUFL],
-                   p[P_VEPS])
+    cring = _tooth_contact(
+        u_ax - p[P_UR0],
+        u_dot,
+        th_s - th_r,
+        w_s - w_r,
+        p[P_RR],
+        p[P_CR],
+        pitch,
+        p[P_KSG],
+        p[P_CSG],
+        n_exp,
+        p[P_DRAMP],
+        p[P_BETA],
+        p[P_HCH],
+        p[P_MUR],
+        p[P_MUFL],
+        p[P_VEPS],
+    )
     # spring type: dog slots sit ``doff`` behind the guide-ring gaps at rest
     doff = p[P_DOFF] if syn == 0 else 0.0
-    cdog = _tooth_contact(u_ax - p[P_UD0], u_dot, th_s - th_dg - doff, w_s - w_dg, p[P_RD], p[P_CDCL], pitch,
-                   p[P_KSD], p[P_CSD], n_exp, p[P_DRAMP], p[P_BETA], p[P_HCHD], p[P_MUD], p[P_MUFL],
-                   p[P_VEPS])
+    cdog = _tooth_contact(
+        u_ax - p[P_UD0],
+        u_dot,
+        th_s - th_dg - doff,
+        w_s - w_dg,
+        p[P_RD],
+        p[P_CDCL],
+        pitch,
+        p[P_KSD],
+        p[P_CSD],
+        n_exp,
+        p[P_DRAMP],
+        p[P_BETA],
+        p[P_HCHD],
+        p[P_MUD],
+        p[P_MUFL],
+        p[P_VEPS],
+    )
     f_axial_u = cring[0] + cdog[0]
     t_on_sleeve_ring = p[P_RR] * cring[1]
     t_on_sleeve_dog = p[P_RD] * cdog[1]
@@ -359,8 +618,7 @@ def derivs(x, u, p, syn, dx, diag):
             f_cone += p[P_FPS]
             f_axial_u -= p[P_FPS]  # the sleeve pushes the struts
         slip = w_dg - w_r
-        t_cone = (p[P_MUC] * f_cone * p[P_RC] / math.sin(p[P_ALPHA])
-                  * math.tanh(slip / p[P_WEPS]))
+        t_cone = p[P_MUC] * f_cone * p[P_RC] / math.sin(p[P_ALPHA]) * math.tanh(slip / p[P_WEPS])
         t_ring_c += t_cone
         t_dog_c -= t_cone
         p_cone = t_cone * slip
@@ -513,7 +771,12 @@ def kinetic_energy(x: np.ndarray, p: np.ndarray, syn: int) -> float:
     """Kinetic energy of all bodies [J] (rotors, rings, sleeve axial)."""
     jr = p[P_JRSP] if syn == SYNC_SPRING else p[P_JRCONE]
     return 0.5 * (
-        p[P_JM] * x[W_M] ** 2 + p[P_JG] * x[W_G] ** 2 + p[P_JS] * x[W_S] ** 2
-        + p[P_JD] * x[W_D] ** 2 + p[P_JW] * x[W_W] ** 2 + p[P_JV] * x[W_V] ** 2
-        + jr * (x[W_R1] ** 2 + x[W_R2] ** 2) + p[P_MS] * x[V_S] ** 2
+        p[P_JM] * x[W_M] ** 2
+        + p[P_JG] * x[W_G] ** 2
+        + p[P_JS] * x[W_S] ** 2
+        + p[P_JD] * x[W_D] ** 2
+        + p[P_JW] * x[W_W] ** 2
+        + p[P_JV] * x[W_V] ** 2
+        + jr * (x[W_R1] ** 2 + x[W_R2] ** 2)
+        + p[P_MS] * x[V_S] ** 2
     )

@@ -31,7 +31,9 @@ def _p(default: float, unit: str, rule: str, note: str) -> Any:
 class PowertrainParams:
     """Rotating driveline (paper eqs. 1-4, 25). Angles in rad, torques in N*m."""
 
-    em_inertia_kg_m2: float = _p(0.15, "kg*m^2", "pos", "J_m; middle of the Table 5 sweep 0.13-0.17")
+    em_inertia_kg_m2: float = _p(
+        0.15, "kg*m^2", "pos", "J_m; middle of the Table 5 sweep 0.13-0.17"
+    )
     input_inertia_kg_m2: float = _p(
         0.012, "kg*m^2", "pos", "J'_g input shaft + both gear pairs reflected to the input shaft"
     )
@@ -108,7 +110,9 @@ class SleeveParams:
         0.7854, "rad", "pos", "beta, 45 deg from the axis (90 deg included roof)"
     )
     chamfer_depth_m: float = _p(
-        2.4e-3, "m", "pos",
+        2.4e-3,
+        "m",
+        "pos",
         "combined roof-chamfer depth, sleeve on guide/blocking ring; flat tooth tops beyond "
         "an overlap of depth*tan(beta)",
     )
@@ -131,7 +135,9 @@ class SleeveParams:
     flank_friction: float = _p(0.08, "-", "nonneg", "axial friction F_r3, F_r5 on flanks")
     friction_speed_m_s: float = _p(1.0e-3, "m/s", "pos", "tanh regularisation of Coulomb friction")
     initial_phase_fraction: float = _p(
-        0.5, "-", "frac",
+        0.5,
+        "-",
+        "frac",
         "sleeve tooth offset from the gap centre at engagement start, fraction of a half pitch, "
         "placed upstream of the relative rotation",
     )
@@ -145,7 +151,9 @@ class SpringSyncParams:
     spring_stiffness_nm_rad: float = _p(50.0, "N*m/rad", "pos", "k_sp (paper, Section 5)")
     spring_damping_nm_s_rad: float = _p(0.02, "N*m*s/rad", "nonneg", "c_sp")
     dog_offset_fraction: float = _p(
-        1.0, "-", "frac",
+        1.0,
+        "-",
+        "frac",
         "rest offset of the dog slots behind the guide-ring gaps, fraction of a half pitch; "
         "1.0: ring teeth sit in front of the dog slots (the ring blocks until the spring is wound)",
     )
@@ -200,8 +208,12 @@ class SimParams:
     step_s: float = _p(1.0e-5, "s", "pos", "fixed step, from the convergence study")
     integrator: str = field(
         default="symplectic_euler",
-        metadata={"unit": "-", "rule": "choice", "note": "symplectic_euler | rk4",
-                  "choices": ("symplectic_euler", "rk4")},
+        metadata={
+            "unit": "-",
+            "rule": "choice",
+            "note": "symplectic_euler | rk4",
+            "choices": ("symplectic_euler", "rk4"),
+        },
     )
 
 
@@ -231,9 +243,14 @@ class PlantParams:
 
 
 _SECTION_TYPES: dict[str, type] = {
-    "powertrain": PowertrainParams, "vehicle": VehicleParams, "sleeve": SleeveParams,
-    "spring": SpringSyncParams, "cone": ConeSyncParams, "actuator": ActuatorParams,
-    "inverter": InverterParams, "sim": SimParams,
+    "powertrain": PowertrainParams,
+    "vehicle": VehicleParams,
+    "sleeve": SleeveParams,
+    "spring": SpringSyncParams,
+    "cone": ConeSyncParams,
+    "actuator": ActuatorParams,
+    "inverter": InverterParams,
+    "sim": SimParams,
 }
 
 
@@ -256,7 +273,9 @@ def check_value(dotted: str, value: Any) -> float | str:
     rule = meta["rule"]
     if rule == "choice":
         if value not in meta["choices"]:
-            raise ParameterError(f"{dotted} must be one of {', '.join(meta['choices'])}, got {value!r}")
+            raise ParameterError(
+                f"{dotted} must be one of {', '.join(meta['choices'])}, got {value!r}"
+            )
         return str(value)
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ParameterError(f"{dotted} must be a number, got {value!r}")
@@ -364,6 +383,12 @@ def parameter_table() -> list[tuple[str, Any, str, str]]:
     base = PlantParams()
     for section, cls in _SECTION_TYPES.items():
         for f in dataclasses.fields(cls):
-            rows.append((f"{section}.{f.name}", getattr(getattr(base, section), f.name),
-                         f.metadata["unit"], f.metadata["note"]))
+            rows.append(
+                (
+                    f"{section}.{f.name}",
+                    getattr(getattr(base, section), f.name),
+                    f.metadata["unit"],
+                    f.metadata["note"],
+                )
+            )
     return rows

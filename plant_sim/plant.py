@@ -108,13 +108,17 @@ class Plant:
             raise ParameterError(f"initial_gear must be 0, 1 or 2, got {initial_gear!r}")
         if target_gear not in (1, 2):
             raise ParameterError(f"target_gear must be 1 or 2, got {target_gear!r}")
-        for name, value in (("vehicle_speed_m_s", vehicle_speed_m_s),
-                            ("motor_torque_nm", motor_torque_nm),
-                            ("speed_difference_rad_s", speed_difference_rad_s)):
+        for name, value in (
+            ("vehicle_speed_m_s", vehicle_speed_m_s),
+            ("motor_torque_nm", motor_torque_nm),
+            ("speed_difference_rad_s", speed_difference_rad_s),
+        ):
             if not math.isfinite(float(value)):
                 raise ParameterError(f"{name} must be finite, got {value!r}")
         if vehicle_speed_m_s < 0.0 or vehicle_speed_m_s > 70.0:
-            raise ParameterError(f"vehicle_speed_m_s must be within [0, 70] m/s, got {vehicle_speed_m_s}")
+            raise ParameterError(
+                f"vehicle_speed_m_s must be within [0, 70] m/s, got {vehicle_speed_m_s}"
+            )
         if abs(speed_difference_rad_s) > 200.0:
             raise ParameterError(
                 f"speed_difference_rad_s must be within +-200 rad/s, got {speed_difference_rad_s}"
@@ -124,18 +128,23 @@ class Plant:
         self._syn = m.SYNC_SPRING if synchronizer == "spring" else m.SYNC_CONE
         self._p = m.pack_params(params)
         self._h = params.sim.step_s
-        self._method = (m.METHOD_SYMPLECTIC_EULER if params.sim.integrator == "symplectic_euler"
-                        else m.METHOD_RK4)
+        self._method = (
+            m.METHOD_SYMPLECTIC_EULER
+            if params.sim.integrator == "symplectic_euler"
+            else m.METHOD_RK4
+        )
         self._u = np.zeros(m.NU)
         self._diag = np.zeros(m.ND)
         self._scratch = np.zeros((1, m.NREC))
         self.time_s = 0.0
         if initial_gear == 0:
-            self.x = neutral_state(params, self._syn, target_gear, vehicle_speed_m_s,
-                                   speed_difference_rad_s)
+            self.x = neutral_state(
+                params, self._syn, target_gear, vehicle_speed_m_s, speed_difference_rad_s
+            )
         else:
-            self.x = in_gear_state(params, self._syn, initial_gear, vehicle_speed_m_s,
-                                   motor_torque_nm)
+            self.x = in_gear_state(
+                params, self._syn, initial_gear, vehicle_speed_m_s, motor_torque_nm
+            )
         self._record_every = 0
         self._record: RecordBuffer | None = None
         if record_every_s is not None:
@@ -144,8 +153,19 @@ class Plant:
             self._record_every = max(1, round(record_every_s / self._h))
             self._record = RecordBuffer()
         # evaluate diagnostics of the initial state
-        m.integrate(self.x, self._u, self._p, self._syn, 0.0, self._h, 0, self._method, 0,
-                    self._scratch, self._diag)
+        m.integrate(
+            self.x,
+            self._u,
+            self._p,
+            self._syn,
+            0.0,
+            self._h,
+            0,
+            self._method,
+            0,
+            self._scratch,
+            self._diag,
+        )
 
     # ------------------------------------------------------------------ stepping
     def step(self, inputs: PlantInputs, dt_s: float) -> PlantOutputs:
@@ -172,13 +192,35 @@ class Plant:
         if self._record is not None:
             rows = -(-n // self._record_every)
             rec = np.empty((rows, m.NREC))
-            written = m.integrate(self.x, self._u, self._p, self._syn, self.time_s, h, n,
-                                  self._method, self._record_every, rec, self._diag)
+            written = m.integrate(
+                self.x,
+                self._u,
+                self._p,
+                self._syn,
+                self.time_s,
+                h,
+                n,
+                self._method,
+                self._record_every,
+                rec,
+                self._diag,
+            )
             rec[:, m.R_VV] *= self.params.vehicle.wheel_radius_m
             self._record.chunks.append(rec[:written])
         else:
-            m.integrate(self.x, self._u, self._p, self._syn, self.time_s, h, n, self._method, 0,
-                        self._scratch, self._diag)
+            m.integrate(
+                self.x,
+                self._u,
+                self._p,
+                self._syn,
+                self.time_s,
+                h,
+                n,
+                self._method,
+                0,
+                self._scratch,
+                self._diag,
+            )
         self.time_s += dt_s
 
     def outputs(self) -> PlantOutputs:
@@ -215,9 +257,10 @@ class Plant:
 # ====================================================================== initial states
 def _resistance_torque(params: PlantParams, v_m_s: float) -> float:
     veh = params.vehicle
-    f = (veh.mass_kg * veh.gravity_m_s2 * (veh.rolling_resistance_coeff * math.cos(veh.grade_rad)
-                                           * math.tanh(v_m_s / 0.1) + math.sin(veh.grade_rad))
-         + 0.5 * veh.air_density_kg_m3 * veh.drag_coeff * veh.frontal_area_m2 * v_m_s * abs(v_m_s))
+    f = veh.mass_kg * veh.gravity_m_s2 * (
+        veh.rolling_resistance_coeff * math.cos(veh.grade_rad) * math.tanh(v_m_s / 0.1)
+        + math.sin(veh.grade_rad)
+    ) + 0.5 * veh.air_density_kg_m3 * veh.drag_coeff * veh.frontal_area_m2 * v_m_s * abs(v_m_s)
     return f * veh.wheel_radius_m
 
 
@@ -236,8 +279,9 @@ def initial_phase_rad(params: PlantParams, speed_difference_rad_s: float) -> flo
     return sign * params.sleeve.initial_phase_fraction * pitch / 2.0
 
 
-def _output_side(params: PlantParams, x: np.ndarray, omega_v: float, alpha: float,
-                 t_sleeve: float) -> None:
+def _output_side(
+    params: PlantParams, x: np.ndarray, omega_v: float, alpha: float, t_sleeve: float
+) -> None:
     """Fill output-side speeds and quasi-static twists for vehicle angular accel ``alpha``."""
     pt = params.powertrain
     r = params.vehicle.wheel_radius_m
@@ -259,8 +303,13 @@ def _output_side(params: PlantParams, x: np.ndarray, omega_v: float, alpha: floa
     x[m.TH_S] = i0 * x[m.TH_D] + t2 / pt.output_shaft_stiffness_nm_rad
 
 
-def neutral_state(params: PlantParams, syn: int, target_gear: int, vehicle_speed_m_s: float,
-                  speed_difference_rad_s: float) -> np.ndarray:
+def neutral_state(
+    params: PlantParams,
+    syn: int,
+    target_gear: int,
+    vehicle_speed_m_s: float,
+    speed_difference_rad_s: float,
+) -> np.ndarray:
     """Sleeve in neutral, motor idle, target dog gear ``speed_difference_rad_s`` faster than
     the output shaft; output side decelerating quasi-statically under the driving resistance."""
     pt = params.powertrain
@@ -269,9 +318,12 @@ def neutral_state(params: PlantParams, syn: int, target_gear: int, vehicle_speed
     x = np.zeros(m.NX)
     omega_v = vehicle_speed_m_s / r
     jv = params.vehicle.mass_kg * r**2 + params.vehicle.tyre_inertia_kg_m2
-    j_out = jv + pt.wheel_inertia_kg_m2 + pt.final_drive_inertia_kg_m2 + pt.output_inertia_kg_m2 * i0**2
-    alpha = (-_resistance_torque(params, vehicle_speed_m_s)
-             - pt.final_drive_drag_nm_s_rad * omega_v) / j_out
+    j_out = (
+        jv + pt.wheel_inertia_kg_m2 + pt.final_drive_inertia_kg_m2 + pt.output_inertia_kg_m2 * i0**2
+    )
+    alpha = (
+        -_resistance_torque(params, vehicle_speed_m_s) - pt.final_drive_drag_nm_s_rad * omega_v
+    ) / j_out
     _output_side(params, x, omega_v, alpha, 0.0)
     i_n = _ratio(params, target_gear)
     omega_g = i_n * (x[m.W_S] + speed_difference_rad_s)
@@ -296,15 +348,17 @@ def neutral_state(params: PlantParams, syn: int, target_gear: int, vehicle_speed
         else:
             # blocking ring dragged by the cone oil film to its index stop
             sign = 1.0 if (omega_g / i_g - x[m.W_S]) >= 0.0 else -1.0
-            x[th_idx] = x[m.TH_S] + (sign * params.cone.index_angle_rad if gear == target_gear
-                                     else 0.0)
+            x[th_idx] = x[m.TH_S] + (
+                sign * params.cone.index_angle_rad if gear == target_gear else 0.0
+            )
             x[w_idx] = x[m.W_S]
     x[m.X_S] = 0.0
     return x
 
 
-def in_gear_state(params: PlantParams, syn: int, gear: int, vehicle_speed_m_s: float,
-                  motor_torque_nm: float) -> np.ndarray:
+def in_gear_state(
+    params: PlantParams, syn: int, gear: int, vehicle_speed_m_s: float, motor_torque_nm: float
+) -> np.ndarray:
     """Gear ``gear`` engaged, EM in torque mode at ``motor_torque_nm``, quasi-steady state."""
     pt = params.powertrain
     sl = params.sleeve
@@ -314,14 +368,23 @@ def in_gear_state(params: PlantParams, syn: int, gear: int, vehicle_speed_m_s: f
     x = np.zeros(m.NX)
     omega_v = vehicle_speed_m_s / r
     omega_m = omega_v * i0 * i_n
-    jr = params.spring.ring_inertia_kg_m2 if syn == m.SYNC_SPRING else params.cone.ring_inertia_kg_m2
+    jr = (
+        params.spring.ring_inertia_kg_m2 if syn == m.SYNC_SPRING else params.cone.ring_inertia_kg_m2
+    )
     jv = params.vehicle.mass_kg * r**2 + params.vehicle.tyre_inertia_kg_m2
-    j_tot = (jv + pt.wheel_inertia_kg_m2 + pt.final_drive_inertia_kg_m2
-             + i0**2 * (pt.output_inertia_kg_m2 + jr
-                        + i_n**2 * (pt.em_inertia_kg_m2 + pt.input_inertia_kg_m2)))
+    j_tot = (
+        jv
+        + pt.wheel_inertia_kg_m2
+        + pt.final_drive_inertia_kg_m2
+        + i0**2
+        * (pt.output_inertia_kg_m2 + jr + i_n**2 * (pt.em_inertia_kg_m2 + pt.input_inertia_kg_m2))
+    )
     t_drive = (motor_torque_nm - pt.em_drag_nm_s_rad * omega_m) * i_n * i0
-    alpha = (t_drive - pt.final_drive_drag_nm_s_rad * omega_v
-             - _resistance_torque(params, vehicle_speed_m_s)) / j_tot
+    alpha = (
+        t_drive
+        - pt.final_drive_drag_nm_s_rad * omega_v
+        - _resistance_torque(params, vehicle_speed_m_s)
+    ) / j_tot
     alpha_m = alpha * i0 * i_n
     t1 = motor_torque_nm - pt.em_drag_nm_s_rad * omega_m - pt.em_inertia_kg_m2 * alpha_m
     t_sleeve = i_n * (t1 - pt.input_inertia_kg_m2 * alpha_m) - jr * alpha * i0
@@ -350,7 +413,8 @@ def in_gear_state(params: PlantParams, syn: int, gear: int, vehicle_speed_m_s: f
                 # guide ring held on the sleeve flank by the torque spring, wound by ~doff
                 t_spring = params.spring.spring_stiffness_nm_rad * doff
                 o_r = (t_spring / (sl.ring_contact_radius_m * sl.ring_contact_stiffness_n_m)) ** (
-                    1.0 / n)
+                    1.0 / n
+                )
                 x[th_idx] = x[m.TH_S] - (sl.ring_clearance_m + o_r) / sl.ring_contact_radius_m
                 x[w_idx] = x[m.W_S]
             else:

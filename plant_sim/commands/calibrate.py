@@ -13,20 +13,36 @@ HELP = "fit free plant parameters (scipy.optimize) to a table of measured shift 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data", type=Path, default=None,
-                        help="measured results CSV (default: the paper's tables, "
-                        "plant_sim/data/paper_tables.csv)")
-    parser.add_argument("--params", type=Path, default=None,
-                        help="starting parameter TOML (default: the shipped set)")
-    parser.add_argument("--free", action="append", default=None, metavar="SECTION.FIELD:LO:HI",
-                        help="a free parameter with bounds (repeatable; default: sleeve damping, "
-                        "tyre damping, half-shaft stiffness, sleeve mass)")
+    parser.add_argument(
+        "--data",
+        type=Path,
+        default=None,
+        help="measured results CSV (default: the paper's tables, plant_sim/data/paper_tables.csv)",
+    )
+    parser.add_argument(
+        "--params",
+        type=Path,
+        default=None,
+        help="starting parameter TOML (default: the shipped set)",
+    )
+    parser.add_argument(
+        "--free",
+        action="append",
+        default=None,
+        metavar="SECTION.FIELD:LO:HI",
+        help="a free parameter with bounds (repeatable; default: sleeve damping, "
+        "tyre damping, half-shaft stiffness, sleeve mass)",
+    )
     parser.add_argument("--max-evaluations", type=int, default=40)
     parser.add_argument("--workers", type=int, default=None)
-    parser.add_argument("--write", type=Path, default=None,
-                        help="write the fitted parameter set to this TOML file")
-    parser.add_argument("--report-only", action="store_true",
-                        help="no fit: only print each cell's error for --params")
+    parser.add_argument(
+        "--write", type=Path, default=None, help="write the fitted parameter set to this TOML file"
+    )
+    parser.add_argument(
+        "--report-only",
+        action="store_true",
+        help="no fit: only print each cell's error for --params",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -48,25 +64,39 @@ def run(args: argparse.Namespace) -> int:
         cells = cal.evaluate(params, rows, args.workers)
         print(cal.format_report(cells, rows))
         return 0
-    print(f"fitting {', '.join(f.name for f in free)} to "
-          f"{sum(r.fit and r.runnable for r in rows)} cells")
+    print(
+        f"fitting {', '.join(f.name for f in free)} to "
+        f"{sum(r.fit and r.runnable for r in rows)} cells"
+    )
     try:
-        result = cal.fit(params, rows, free, workers=args.workers,
-                         max_evaluations=args.max_evaluations, log=print)
+        result = cal.fit(
+            params,
+            rows,
+            free,
+            workers=args.workers,
+            max_evaluations=args.max_evaluations,
+            log=print,
+        )
     except cal.DataError as exc:
         raise UserError(str(exc)) from None
-    print(f"rms relative error {result.cost_start:.4f} -> {result.cost_end:.4f} "
-          f"({result.evaluations} evaluations, {time.perf_counter() - t0:.0f} s)")
+    print(
+        f"rms relative error {result.cost_start:.4f} -> {result.cost_end:.4f} "
+        f"({result.evaluations} evaluations, {time.perf_counter() - t0:.0f} s)"
+    )
     for name, value in result.values.items():
         print(f"  {name} = {value:.6g}")
     print(cal.format_report(result.cells, rows))
     if args.write is not None:
         data = params_to_dict(result.params)
-        data = {"meta": {"calibrated_by": "plant-sim calibrate",
-                         "data": str(args.data or "plant_sim/data/paper_tables.csv"),
-                         "free": [f.name for f in free],
-                         "rms_relative_error": result.cost_end},
-                **data}
+        data = {
+            "meta": {
+                "calibrated_by": "plant-sim calibrate",
+                "data": str(args.data or "plant_sim/data/paper_tables.csv"),
+                "free": [f.name for f in free],
+                "rms_relative_error": result.cost_end,
+            },
+            **data,
+        }
         args.write.write_text(tomli_w.dumps(data))
         print(f"wrote {args.write}")
     return 0

@@ -17,20 +17,37 @@ HELP = "run an offline experiment: compare, stiffness, speed-diff, inertia, forc
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("name", choices=("compare", "stiffness", "speed-diff", "inertia", "force"))
-    parser.add_argument("--params", type=Path, default=None,
-                        help="parameter TOML (default: the shipped calibrated set)")
-    parser.add_argument("--values", type=str, default=None,
-                        help="comma-separated swept values replacing the table's own")
+    parser.add_argument(
+        "--params",
+        type=Path,
+        default=None,
+        help="parameter TOML (default: the shipped calibrated set)",
+    )
+    parser.add_argument(
+        "--values",
+        type=str,
+        default=None,
+        help="comma-separated swept values replacing the table's own",
+    )
     parser.add_argument("--json", action="store_true", help="print rows as JSON")
     parser.add_argument("--out", type=Path, default=None, help="write CSV and PNG plots here")
     parser.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
-    parser.add_argument("--jerk-rate-hz", type=float, default=1000.0,
-                        help="acceleration sample rate for jerk (default 1000)")
-    parser.add_argument("--jerk-cutoff-hz", type=float, default=30.0,
-                        help="Butterworth low-pass cutoff for jerk (default 30)")
+    parser.add_argument(
+        "--jerk-rate-hz",
+        type=float,
+        default=1000.0,
+        help="acceleration sample rate for jerk (default 1000)",
+    )
+    parser.add_argument(
+        "--jerk-cutoff-hz",
+        type=float,
+        default=30.0,
+        help="Butterworth low-pass cutoff for jerk (default 30)",
+    )
     parser.add_argument("--jerk-order", type=int, default=2, help="filter order (default 2)")
-    parser.add_argument("--jerk-causal", action="store_true",
-                        help="causal filter instead of zero-phase")
+    parser.add_argument(
+        "--jerk-causal", action="store_true", help="causal filter instead of zero-phase"
+    )
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -44,8 +61,9 @@ def run(args: argparse.Namespace) -> int:
     except ParameterError as exc:
         raise UserError(str(exc)) from None
     try:
-        jerk = JerkEvaluation(args.jerk_rate_hz, args.jerk_cutoff_hz, args.jerk_order,
-                              not args.jerk_causal)
+        jerk = JerkEvaluation(
+            args.jerk_rate_hz, args.jerk_cutoff_hz, args.jerk_order, not args.jerk_causal
+        )
     except ValueError as exc:
         raise UserError(f"jerk evaluation: {exc}") from None
     values = None
@@ -53,7 +71,9 @@ def run(args: argparse.Namespace) -> int:
         try:
             values = [float(v) for v in args.values.split(",")]
         except ValueError:
-            raise UserError(f"--values must be comma-separated numbers, got {args.values!r}") from None
+            raise UserError(
+                f"--values must be comma-separated numbers, got {args.values!r}"
+            ) from None
     if args.workers is not None and args.workers < 1:
         raise UserError("--workers must be >= 1")
     sweep = SWEEPS[args.name]
@@ -67,9 +87,15 @@ def run(args: argparse.Namespace) -> int:
         bar = tqdm(total=n_points, desc=args.name, unit="pt", file=sys.stderr)
     t0 = time.perf_counter()
     try:
-        outcome = run_sweep(args.name, params, values, args.workers, jerk,
-                            keep_traces=args.out is not None,
-                            progress=bar.update if bar else None)
+        outcome = run_sweep(
+            args.name,
+            params,
+            values,
+            args.workers,
+            jerk,
+            keep_traces=args.out is not None,
+            progress=bar.update if bar else None,
+        )
     except (ParameterError, ValueError) as exc:
         raise UserError(str(exc)) from None
     finally:
@@ -77,8 +103,13 @@ def run(args: argparse.Namespace) -> int:
             bar.close()
     elapsed = time.perf_counter() - t0
     if args.json:
-        clean = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                  for k, v in row.items()} for row in outcome.rows]
+        clean = [
+            {
+                k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                for k, v in row.items()
+            }
+            for row in outcome.rows
+        ]
         print(json.dumps(clean, indent=2))
     else:
         print(format_table(sweep, outcome.rows))

@@ -34,8 +34,20 @@ def test_experiment_json_rows(capsys) -> None:
 
 
 def test_experiment_writes_csv_and_png(tmp_path: Path, capsys) -> None:
-    assert main(["experiment", "inertia", "--values", "0.13,0.17", "--out", str(tmp_path),
-                 "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "experiment",
+                "inertia",
+                "--values",
+                "0.13,0.17",
+                "--out",
+                str(tmp_path),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "Table 5" in out
     assert (tmp_path / "inertia.csv").read_text().count("\n") == 3
@@ -71,8 +83,11 @@ def test_inertia_jerk_trend(params) -> None:
     assert np.all(np.diff(_col(rows, "jerk_max_m_s3")) > 0)  # inertia up -> jerk up
 
 
-@pytest.mark.xfail(strict=True, reason="known model deviation: t_s falls with EM inertia "
-                   "(the wound torque spring opens the dog slots sooner); see docs/model.md")
+@pytest.mark.xfail(
+    strict=True,
+    reason="known model deviation: t_s falls with EM inertia "
+    "(the wound torque spring opens the dog slots sooner); see docs/model.md",
+)
 def test_inertia_engaging_time_trend(params) -> None:
     rows = run_sweep("inertia", params).rows
     assert np.all(np.diff(_col(rows, "t_s_s")) > 0)
@@ -93,10 +108,10 @@ def test_measured_data_parses_and_bad_rows_name_the_line(tmp_path: Path) -> None
     header = ",".join(cal.COLUMNS)
     bad = tmp_path / "bench.csv"
     bad.write_text(f"# bench\n{header}\nB1,spring,engagement,30,150,,t_s_xx,0.1,1,x\n")
-    with pytest.raises(cal.DataError, match="line 2.*metric"):
+    with pytest.raises(cal.DataError, match=r"line 2.*metric"):
         cal.load_measured(bad)
     bad.write_text(f"{header}\nB1,spring,engagement,30,150,sleeve.mass_kg=-1,t_s_s,0.1,1,x\n")
-    with pytest.raises(cal.DataError, match="sleeve.mass_kg"):
+    with pytest.raises(cal.DataError, match=r"sleeve\.mass_kg"):
         cal.load_measured(bad)
 
 
@@ -107,15 +122,22 @@ def test_calibration_fits_a_users_bench_data(tmp_path: Path, params) -> None:
     true = with_overrides(params, {"sleeve.axial_damping_n_s_m": 400.0})
     header = ",".join(cal.COLUMNS)
     lines = [header]
-    probe = [cal.MeasuredRow("B", "spring", "engagement", 60.0, f, (), "t_s_s", 1.0, True, "")
-             for f in (150.0, 250.0)]
+    probe = [
+        cal.MeasuredRow("B", "spring", "engagement", 60.0, f, (), "t_s_s", 1.0, True, "")
+        for f in (150.0, 250.0)
+    ]
     for c in cal.evaluate(true, probe, workers=1):
         lines.append(f"B,spring,engagement,60,{c.row.shift_force_n:g},,t_s_s,{c.model:.6f},1,x")
     data = tmp_path / "bench.csv"
     data.write_text("\n".join(lines) + "\n")
     rows = cal.load_measured(data)
-    res = cal.fit(params, rows, [cal.FreeParameter("sleeve.axial_damping_n_s_m", 50.0, 700.0)],
-                  workers=1, max_evaluations=25)
+    res = cal.fit(
+        params,
+        rows,
+        [cal.FreeParameter("sleeve.axial_damping_n_s_m", 50.0, 700.0)],
+        workers=1,
+        max_evaluations=25,
+    )
     assert res.cost_end < 0.02
     assert res.values["sleeve.axial_damping_n_s_m"] == pytest.approx(400.0, rel=0.15)
     assert all(math.isfinite(c.error) for c in res.cells)

@@ -11,8 +11,13 @@ from plant_sim.plant import PlantOutputs
 
 def _trace(t: np.ndarray, x: np.ndarray, a: np.ndarray, f: float = 100.0) -> ShiftTrace:
     v = np.gradient(x, t)
-    return ShiftTrace(time_s=t, sleeve_position_m=x, sleeve_velocity_m_s=v,
-                      shift_force_n=np.full_like(t, f), vehicle_accel_m_s2=a)
+    return ShiftTrace(
+        time_s=t,
+        sleeve_position_m=x,
+        sleeve_velocity_m_s=v,
+        shift_force_n=np.full_like(t, f),
+        vehicle_accel_m_s2=a,
+    )
 
 
 def test_engaging_time_work_and_power_interruption() -> None:
@@ -37,8 +42,9 @@ def test_jerk_of_an_acceleration_ramp_and_filter_dependence() -> None:
     # a 2 ms step is smoothed by the default 30 Hz filter but not by a 400 Hz one
     step = np.where(t > 0.5, 0.2, 0.0)
     soft = compute_metrics(_trace(t, np.zeros_like(t), step), 2).jerk_max_m_s3
-    sharp = compute_metrics(_trace(t, np.zeros_like(t), step), 2,
-                            MetricConfig(jerk=JerkEvaluation(2000.0, 400.0))).jerk_max_m_s3
+    sharp = compute_metrics(
+        _trace(t, np.zeros_like(t), step), 2, MetricConfig(jerk=JerkEvaluation(2000.0, 400.0))
+    ).jerk_max_m_s3
     assert sharp > 5 * soft
 
 
@@ -54,7 +60,10 @@ def test_trace_from_plant_outputs_and_target_gear_1() -> None:
     for k in range(400):
         t = k * 1e-3
         x = -min(max((t - 0.05) * 0.1, 0.0), 0.01)
-        outs.append(PlantOutputs(t, x, -0.1, 50.0, 100.0, 0.0, 80.0, 10.0, -0.1, 0, 1, 0.0, 0.0,
-                                 0.0, 0.0, 0.0))
+        outs.append(
+            PlantOutputs(
+                t, x, -0.1, 50.0, 100.0, 0.0, 80.0, 10.0, -0.1, 0, 1, 0.0, 0.0, 0.0, 0.0, 0.0
+            )
+        )
     m = compute_metrics(ShiftTrace.from_outputs(outs), target_gear=1)
     assert m.engaged and m.t_s_s == pytest.approx(0.095, abs=2e-3)

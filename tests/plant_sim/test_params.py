@@ -44,7 +44,7 @@ def test_bad_values_name_the_field(data: dict, needle: str) -> None:
 
 
 def test_override_is_validated() -> None:
-    with pytest.raises(ParameterError, match="powertrain.em_inertia_kg_m2"):
+    with pytest.raises(ParameterError, match=r"powertrain\.em_inertia_kg_m2"):
         with_overrides(PlantParams(), {"powertrain.em_inertia_kg_m2": 0.0})
 
 

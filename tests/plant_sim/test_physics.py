@@ -43,14 +43,18 @@ def test_energy_is_conserved_without_damping_and_friction(params: PlantParams) -
     engagement (60 rpm: without damping a 30 rpm engagement rattles on for long)."""
     p = with_overrides(params, LOSSLESS)
     dw_rad_s = 60 * RPM
-    plant = Plant(p, "spring", initial_gear=0, vehicle_speed_m_s=10.0,
-                  speed_difference_rad_s=dw_rad_s)
+    plant = Plant(
+        p, "spring", initial_gear=0, vehicle_speed_m_s=10.0, speed_difference_rad_s=dw_rad_s
+    )
     # constant force, EM off; the actuator lag state only feeds F, its work is counted in W_SHIFT
     plant.apply_inputs(PlantInputs(150.0, True, MotorMode.OFF))
     ke0, pe0 = plant.energy_j()
     e0 = ke0 + pe0
-    ke_rel0 = 0.5 * (p.powertrain.em_inertia_kg_m2 + p.powertrain.input_inertia_kg_m2) * (
-        dw_rad_s * p.powertrain.gear2_ratio) ** 2
+    ke_rel0 = (
+        0.5
+        * (p.powertrain.em_inertia_kg_m2 + p.powertrain.input_inertia_kg_m2)
+        * (dw_rad_s * p.powertrain.gear2_ratio) ** 2
+    )
     errors = []
     engaged_at = None
     for k in range(400):
@@ -84,12 +88,17 @@ def test_zero_speed_difference_with_aligned_teeth_needs_no_synchronisation(
     the torque spring is never loaded and stage 2 (speed synchronisation) never occurs.
     Drag and driving resistance are off so that the free EM side and the output side coast
     alike (otherwise they drift apart by a few rad/s^2 and create a speed difference)."""
-    p = with_overrides(params, {"sleeve.initial_phase_fraction": 0.0,
-                                "spring.dog_offset_fraction": 0.0,
-                                "powertrain.em_drag_nm_s_rad": 0.0,
-                                "powertrain.final_drive_drag_nm_s_rad": 0.0,
-                                "vehicle.rolling_resistance_coeff": 0.0,
-                                "vehicle.drag_coeff": 0.0})
+    p = with_overrides(
+        params,
+        {
+            "sleeve.initial_phase_fraction": 0.0,
+            "spring.dog_offset_fraction": 0.0,
+            "powertrain.em_drag_nm_s_rad": 0.0,
+            "powertrain.final_drive_drag_nm_s_rad": 0.0,
+            "vehicle.rolling_resistance_coeff": 0.0,
+            "vehicle.drag_coeff": 0.0,
+        },
+    )
     res = run_engagement(p, "spring", 0.0, 150.0)
     tr = res.trace
     assert res.metrics.engaged
@@ -101,8 +110,9 @@ def test_zero_speed_difference_with_aligned_teeth_needs_no_synchronisation(
 
 def test_in_gear_acceleration_matches_the_force_balance(params: PlantParams) -> None:
     torque_nm = 80.0
-    plant = Plant(params, "spring", initial_gear=1, vehicle_speed_m_s=12.0,
-                  motor_torque_nm=torque_nm)
+    plant = Plant(
+        params, "spring", initial_gear=1, vehicle_speed_m_s=12.0, motor_torque_nm=torque_nm
+    )
     inputs = PlantInputs(0.0, False, MotorMode.TORQUE, torque_nm)
     for _ in range(300):
         out = plant.step(inputs, 1e-3)
@@ -111,14 +121,19 @@ def test_in_gear_acceleration_matches_the_force_balance(params: PlantParams) -> 
     v = out.vehicle_speed_m_s
     i_tot = pt.gear1_ratio * pt.final_drive_ratio
     w_m = v / r * i_tot
-    f_res = (veh.mass_kg * veh.gravity_m_s2 * veh.rolling_resistance_coeff * math.tanh(v / 0.1)
-             + 0.5 * veh.air_density_kg_m3 * veh.drag_coeff * veh.frontal_area_m2 * v * v)
-    t_wheel = ((torque_nm - pt.em_drag_nm_s_rad * w_m) * i_tot
-               - pt.final_drive_drag_nm_s_rad * v / r)
-    j_tot = (veh.mass_kg * r**2 + veh.tyre_inertia_kg_m2 + pt.wheel_inertia_kg_m2
-             + pt.final_drive_inertia_kg_m2
-             + pt.final_drive_ratio**2 * (pt.output_inertia_kg_m2 + params.spring.ring_inertia_kg_m2)
-             + i_tot**2 * (pt.em_inertia_kg_m2 + pt.input_inertia_kg_m2))
+    f_res = (
+        veh.mass_kg * veh.gravity_m_s2 * veh.rolling_resistance_coeff * math.tanh(v / 0.1)
+        + 0.5 * veh.air_density_kg_m3 * veh.drag_coeff * veh.frontal_area_m2 * v * v
+    )
+    t_wheel = (torque_nm - pt.em_drag_nm_s_rad * w_m) * i_tot - pt.final_drive_drag_nm_s_rad * v / r
+    j_tot = (
+        veh.mass_kg * r**2
+        + veh.tyre_inertia_kg_m2
+        + pt.wheel_inertia_kg_m2
+        + pt.final_drive_inertia_kg_m2
+        + pt.final_drive_ratio**2 * (pt.output_inertia_kg_m2 + params.spring.ring_inertia_kg_m2)
+        + i_tot**2 * (pt.em_inertia_kg_m2 + pt.input_inertia_kg_m2)
+    )
     a_expected = (t_wheel - f_res * r) / j_tot * r
     assert out.engaged_gear == 1
     assert out.vehicle_accel_m_s2 == pytest.approx(a_expected, rel=0.01)

@@ -53,13 +53,13 @@ def test_actuator_lag_limit_and_decay_when_disabled(params) -> None:
 def test_inverter_torque_and_power_limits(params) -> None:
     plant = Plant(params, "spring", initial_gear=1, vehicle_speed_m_s=5.0)
     for _ in range(50):
-        out = plant.step(PlantInputs(motor_mode=MotorMode.TORQUE,
-                                     motor_torque_request_nm=1e4), 1e-3)
+        out = plant.step(
+            PlantInputs(motor_mode=MotorMode.TORQUE, motor_torque_request_nm=1e4), 1e-3
+        )
     assert out.motor_torque_nm == pytest.approx(params.inverter.torque_limit_nm, rel=0.01)
     fast = Plant(params, "spring", initial_gear=1, vehicle_speed_m_s=25.0)
     for _ in range(50):
-        out = fast.step(PlantInputs(motor_mode=MotorMode.TORQUE,
-                                    motor_torque_request_nm=1e4), 1e-3)
+        out = fast.step(PlantInputs(motor_mode=MotorMode.TORQUE, motor_torque_request_nm=1e4), 1e-3)
     power = out.motor_torque_nm * out.motor_speed_rad_s
     assert power == pytest.approx(params.inverter.power_limit_w, rel=0.02)
     off = Plant(params, "spring", initial_gear=1, vehicle_speed_m_s=10.0, motor_torque_nm=50.0)
@@ -69,22 +69,27 @@ def test_inverter_torque_and_power_limits(params) -> None:
 
 
 def test_speed_mode_tracks_the_request_in_neutral(params) -> None:
-    plant = Plant(params, "spring", initial_gear=0, vehicle_speed_m_s=10.0,
-                  speed_difference_rad_s=20.0)
+    plant = Plant(
+        params, "spring", initial_gear=0, vehicle_speed_m_s=10.0, speed_difference_rad_s=20.0
+    )
     target = plant.outputs().motor_speed_rad_s - 30.0
     for _ in range(400):
-        out = plant.step(PlantInputs(motor_mode=MotorMode.SPEED,
-                                     motor_speed_request_rad_s=target), 1e-3)
+        out = plant.step(
+            PlantInputs(motor_mode=MotorMode.SPEED, motor_speed_request_rad_s=target), 1e-3
+        )
     assert out.motor_speed_rad_s == pytest.approx(target, abs=0.5)
     assert out.engaged_gear == 0
 
 
 def test_in_gear_start_is_steady(params) -> None:
     plant = Plant(params, "spring", initial_gear=2, vehicle_speed_m_s=20.0, motor_torque_nm=40.0)
-    first = plant.step(PlantInputs(motor_mode=MotorMode.TORQUE, motor_torque_request_nm=40.0),
-                       1e-3)
-    accels = [plant.step(PlantInputs(motor_mode=MotorMode.TORQUE, motor_torque_request_nm=40.0),
-                         1e-3).vehicle_accel_m_s2 for _ in range(100)]
+    first = plant.step(PlantInputs(motor_mode=MotorMode.TORQUE, motor_torque_request_nm=40.0), 1e-3)
+    accels = [
+        plant.step(
+            PlantInputs(motor_mode=MotorMode.TORQUE, motor_torque_request_nm=40.0), 1e-3
+        ).vehicle_accel_m_s2
+        for _ in range(100)
+    ]
     assert first.engaged_gear == 2 and first.sync_stage == 6
     assert max(accels) - min(accels) < 0.02 * abs(first.vehicle_accel_m_s2) + 1e-3
 
