@@ -104,12 +104,13 @@ class GeometryConfig(_Section):
     """The TCU's own calibration of the gearbox geometry (positions in m, ratios -)."""
 
     SECTION: ClassVar[str] = "geometry"
-    gear1_ratio: float = _num(2.5, 1.0, 20.0, "")
-    gear2_ratio: float = _num(1.3, 0.3, 20.0, "")
+    # defaults: the gearbox of the shipped plant parameters (plant_sim/data/default_params.toml)
+    gear1_ratio: float = _num(2.4, 1.0, 20.0, "")
+    gear2_ratio: float = _num(1.2, 0.3, 20.0, "")
     # sleeve position where a gear is fully engaged (gear 1 at -x, gear 2 at +x)
-    sleeve_engaged_position_m: float = _num(0.0085, 0.001, 0.03, "m")
+    sleeve_engaged_position_m: float = _num(0.010, 0.001, 0.03, "m")
     # |x| beyond this counts as engaged
-    engaged_threshold_m: float = _num(0.0075, 0.0005, 0.03, "m")
+    engaged_threshold_m: float = _num(0.0095, 0.0005, 0.03, "m")
     # |x| within this counts as neutral
     neutral_window_m: float = _num(0.0005, 0.00005, 0.01, "m")
     # |x| beyond this is physically impossible (sensor fault)

@@ -324,7 +324,10 @@ class TcuService:
             if self.port is None:
                 sched = self.config.calibration.scheduler
                 self.realtime_report = apply_realtime(
-                    sched.realtime_priority, sched.cpu_affinity, sched.gc_freeze
+                    sched.realtime_priority,
+                    sched.cpu_affinity,
+                    sched.gc_freeze,
+                    sched.timer_slack_ns,
                 )
                 self.scheduler.run(duration_s=duration_s)
             else:

@@ -16,18 +16,18 @@ from tcu.types import ActuatorState, InverterState, MotorMode, ShiftRequest, Tcu
 
 @dataclass
 class ToyPlant:
-    gear1_ratio: float = 2.5
-    gear2_ratio: float = 1.3
-    x_engaged_m: float = 0.0085
+    gear1_ratio: float = 2.4
+    gear2_ratio: float = 1.2
+    x_engaged_m: float = 0.010
     sleeve_mass_kg: float = 2.5
     sleeve_damping_n_s_m: float = 50.0
     motor_inertia_kg_m2: float = 0.15
     vehicle_inertia_kg_m2: float = 135.0
     torque_tau_s: float = 0.005
     block_dw_rad_s: float = 6.0
-    x_m: float = -0.0085
+    x_m: float = -0.010
     v_m_s: float = 0.0
-    motor_speed_rad_s: float = 125.0
+    motor_speed_rad_s: float = 120.0
     output_speed_rad_s: float = 50.0
     motor_torque_nm: float = 0.0
     engaged: int = 1

@@ -86,12 +86,12 @@ def test_engagement_starts_only_below_the_speed_threshold() -> None:
         toy.step(out, 0.001)
     first_engage = next(i for i, (_, o) in enumerate(history) if o.phase is P.ENGAGE)
     inputs, _ = history[first_engage]
-    dw = inputs.motor_speed_rad_s / 1.3 - inputs.output_shaft_speed_rad_s
+    dw = inputs.motor_speed_rad_s / 1.2 - inputs.output_shaft_speed_rad_s
     assert abs(dw) < core.config.speed_sync.threshold_rad_s
     # synchronised for the debounce time before engaging
     hold = round(core.config.speed_sync.hold_s / 0.001)
     for inputs, _ in history[first_engage - hold + 1 : first_engage + 1]:
-        assert abs(inputs.motor_speed_rad_s / 1.3 - inputs.output_shaft_speed_rad_s) < math.pi
+        assert abs(inputs.motor_speed_rad_s / 1.2 - inputs.output_shaft_speed_rad_s) < math.pi
 
 
 def test_stuck_sleeve_aborts_to_the_old_gear() -> None:
@@ -276,7 +276,7 @@ def test_safe_neutral_timeout_latches_the_fault_and_clear_restarts() -> None:
     assert history[-1].fault_code is FaultCode.DISENGAGE_TIMEOUT
     assert not history[-1].shift_actuator_enable and history[-1].motor_mode is MotorMode.OFF
     toy.stuck = False
-    toy.x_m = -0.0085
+    toy.x_m = -0.010
     core.clear_faults()
     history = run(core, toy, 0.05)
     assert history[-1].phase is P.IN_GEAR and history[-1].fault_code is FaultCode.NONE

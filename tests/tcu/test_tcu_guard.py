@@ -11,8 +11,8 @@ from tcu.safety import OutputGuard
 from tcu.types import MotorMode, ShiftPhase
 
 P = ShiftPhase
-SYNCED = (65.0, 50.0)  # motor, output shaft rad/s: dw(gear 2) = 0, dw(gear 1) = -24
-UNSYNCED = (125.0, 50.0)  # dw(gear 2) = 46 rad/s, dw(gear 1) = 0
+SYNCED = (60.0, 50.0)  # motor, output shaft rad/s: dw(gear 2) = 0, dw(gear 1) = -25
+UNSYNCED = (120.0, 50.0)  # dw(gear 2) = 50 rad/s, dw(gear 1) = 0
 
 
 def check(guard: OutputGuard, phase=P.ENGAGE, x=0.0, speeds=SYNCED, speeds_valid=True, **cmd):
@@ -43,7 +43,7 @@ def test_force_allowed_when_disengaging_or_already_engaged() -> None:
     # leaving gear 1 towards neutral pushes in the gear-2 direction: allowed before neutral
     assert check(guard, x=-0.006, force_n=150.0, speeds=UNSYNCED).shift_force_request_n == 150.0
     # in gear 2 already: holding / pushing to full depth is allowed
-    assert check(guard, x=0.008, force_n=150.0, speeds=UNSYNCED).shift_force_request_n == 150.0
+    assert check(guard, x=0.0098, force_n=150.0, speeds=UNSYNCED).shift_force_request_n == 150.0
     assert guard.limited_count == 0
 
 
