@@ -162,3 +162,13 @@ def test_captures_on_two_interfaces_see_only_their_own_bus(
     assert [frame_key(m) for m in shared_frames] == [(0x0A0, False, b"\x01")]
     assert [frame_key(m) for m in private_frames] == [(0x0B0, False, b"\x02")]
     assert private_frames[0].channel == private_channel
+
+
+def test_setup_vcan_is_idempotent_on_an_interface_that_is_up(vcan_channel: str) -> None:
+    setup = PROJECT_DIR / "deploy" / "vcan" / "setup-vcan.sh"
+    for _ in range(2):
+        result = subprocess.run(
+            [str(setup), vcan_channel], capture_output=True, text=True, timeout=PROCESS_TIMEOUT_S
+        )
+        assert result.returncode == 0, result.stderr
+        assert result.stdout.strip() == f"setup-vcan.sh: {vcan_channel} is up (vcan)"
