@@ -27,5 +27,9 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy
 
+## test-vcan: the vcan0 suite inside a QEMU guest with a real Linux CAN stack
+test-vcan: $(STAMP)
+	bash deploy/vm/test-vcan.sh
+
 clean:
 	rm -rf $(VENV) .cache .pytest_cache .mypy_cache .ruff_cache

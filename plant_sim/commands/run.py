@@ -32,7 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--config",
         type=Path,
-        help="plant service TOML: [buses.act]/[buses.pt], [service], [scenario] (see deploy/config/)",
+        help="plant service TOML: [buses.act]/[buses.pt], [service], [scenario] "
+        "(see deploy/config/)",
     )
     parser.add_argument("--interface", help="python-can interface for both logical buses")
     parser.add_argument("--channel", help="channel for both logical buses (e.g. vcan0)")
