@@ -31,5 +31,15 @@ typecheck: $(STAMP)
 test-vcan: $(STAMP)
 	bash deploy/vm/test-vcan.sh
 
+## bench: the benchmark suite, table to stdout and .cache/bench.json (under 5 min on 2 cores)
+bench: $(STAMP)
+	mkdir -p .cache
+	$(BIN)/python -m benchmarks --json .cache/bench.json
+
+## bench-smoke: the same suite in a few seconds (checks it runs; never fails on a timing)
+bench-smoke: $(STAMP)
+	mkdir -p .cache
+	$(BIN)/python -m benchmarks --quick --json .cache/bench-smoke.json
+
 clean:
 	rm -rf $(VENV) .cache .pytest_cache .mypy_cache .ruff_cache

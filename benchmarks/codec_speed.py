@@ -1,8 +1,12 @@
 """Codec speed: frames/s of decode + RX supervision and of encode + E2E, vs plain cantools.
 
-Run: ``.venv/bin/python benchmarks/codec_speed.py [--frames N]``. Reports figures, asserts
-nothing. Single thread (one core). The frame stream is the TCU's receive mix (SAC_Status,
-INV_Status, TSM_Speeds, VCU_Request, VCU_Vehicle) with in-sequence counters.
+The receive stream is the TCU's input mix (SAC_Status, INV_Status, TSM_Speeds, VCU_Request,
+VCU_Vehicle) with in-sequence counters; the transmit mix is TCU_ShiftCmd, TCU_MotorCmd,
+TCU_Status. Baselines: plain ``cantools`` ``decode_message``/``encode_message`` of the same
+frames, without and with cantools' own AUTOSAR profile-2 CRC helpers. Single thread; each
+variant is repeated and reported as median with its min/max spread.
+
+Standalone: ``.venv/bin/python -m benchmarks.codec_speed [--quick]``
 """
 
 from __future__ import annotations
@@ -10,48 +14,46 @@ from __future__ import annotations
 import argparse
 import time
 from collections.abc import Callable
+from typing import Any
 
 import cantools
 import cantools.database
 from cantools.autosar.end_to_end import apply_profile2_crc, check_profile2_crc
 
+from benchmarks.report import BenchResult, format_result, ratio, repeated
 from can_io import Codec, RxSupervisor
 
 RX_MESSAGES = ["SAC_Status", "INV_Status", "TSM_Speeds", "VCU_Request", "VCU_Vehicle"]
 TX_MESSAGES = ["TCU_ShiftCmd", "TCU_MotorCmd", "TCU_Status"]
+TX_VALUES: dict[str, dict[str, float]] = {
+    "TCU_ShiftCmd": {"ShiftForceRequest_N": 150.0, "ShiftActuatorEnable": 1},
+    "TCU_MotorCmd": {"MotorModeRequest": 2, "MotorSpeedRequest_rad_s": 420.0},
+    "TCU_Status": {"ShiftPhase": 4, "CurrentGear": 1, "TargetGear": 2},
+}
 
 
-def _rate(label: str, frames: int, work: Callable[[], None]) -> float:
-    start = time.perf_counter()
-    work()
-    elapsed_s = time.perf_counter() - start
-    rate = frames / elapsed_s
-    print(f"{label:<58} {rate:>10,.0f} frames/s  ({1e6 / rate:6.2f} us/frame)")
-    return rate
+def _rates(frames: int, repeats: int, work: Callable[[], None]) -> list[float]:
+    rates = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        work()
+        rates.append(frames / (time.perf_counter() - start))
+    return rates
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=100_000)
-    args = parser.parse_args()
-    n = int(args.frames)
+def run(quick: bool) -> list[BenchResult]:
+    started = time.perf_counter()
+    n, repeats = (2_000, 1) if quick else (40_000, 5)
     codec = Codec()
-    db = cantools.database.load_file(str(codec.path))
+    db: Any = cantools.database.load_file(str(codec.path))
 
-    # pre-built RX stream with in-sequence counters per message
-    stream = []
-    for i in range(n):
-        name = RX_MESSAGES[i % len(RX_MESSAGES)]
-        stream.append(codec.encode(name, {}, counter=(i // len(RX_MESSAGES)) % 16))
+    stream = [codec.encode(RX_MESSAGES[i % 5], {}, counter=(i // 5) % 16) for i in range(n)]
     payloads = [(f.arbitration_id, bytes(f.data)) for f in stream]
     data_ids = {
         spec.frame_id: spec.e2e.data_id_list
         for spec in codec.messages.values()
         if spec.e2e is not None
     }
-
-    print(f"{n} frames per run, one thread\n")
-    print("receive")
 
     def plain_decode() -> None:
         for frame_id, data in payloads:
@@ -69,25 +71,16 @@ def main() -> int:
             supervisor.process(frame, now_s)
             now_s += 0.0002
         supervisor.update(now_s)
-        assert supervisor.counters("SAC_Status").faults == 0
+        if supervisor.counters("SAC_Status").faults:
+            raise RuntimeError("codec benchmark: the in-sequence stream was flagged faulty")
 
-    _rate("plain cantools decode_message (choices, no E2E)", n, plain_decode)
-    _rate("plain cantools decode_message + check_profile2_crc", n, plain_decode_and_crc)
-    _rate("can_io RxSupervisor.process (decode + DLC/CRC/counter)", n, ours_supervise)
-
-    print("\ntransmit")
-    tx_values = {
-        "TCU_ShiftCmd": {"ShiftForceRequest_N": 150.0, "ShiftActuatorEnable": 1},
-        "TCU_MotorCmd": {"MotorModeRequest": 2, "MotorSpeedRequest_rad_s": 420.0},
-        "TCU_Status": {"ShiftPhase": 4, "CurrentGear": 1, "TargetGear": 2},
-    }
     full_values = {}
-    for name, values in tx_values.items():
-        spec = codec.message(name)
-        merged = {s.name: s.initial for s in spec.signals}
+    for name, values in TX_VALUES.items():
+        merged = {s.name: s.initial for s in codec.message(name).signals}
         merged.update(values)
         full_values[name] = merged
-    order = [TX_MESSAGES[i % len(TX_MESSAGES)] for i in range(n)]
+    order = [TX_MESSAGES[i % 3] for i in range(n)]
+    tx_ids = {name: codec.message(name).e2e.data_id_list for name in TX_MESSAGES}  # type: ignore[union-attr]
 
     def plain_encode() -> None:
         for name in order:
@@ -99,15 +92,98 @@ def main() -> int:
             counter = i % 16
             values[f"{name}_Counter"] = counter
             payload = db.encode_message(name, values)
-            apply_profile2_crc(payload, codec.message(name).e2e.data_id_list[counter])  # type: ignore[union-attr]
+            apply_profile2_crc(payload, tx_ids[name][counter])
 
     def ours_encode() -> None:
         for i, name in enumerate(order):
-            codec.encode(name, tx_values[name], counter=i % 16)
+            codec.encode(name, TX_VALUES[name], counter=i % 16)
 
-    _rate("plain cantools encode_message (strict, no E2E)", n, plain_encode)
-    _rate("plain cantools encode_message + apply_profile2_crc", n, plain_encode_and_crc)
-    _rate("can_io Codec.encode (clamp + encode + E2E + can.Message)", n, ours_encode)
+    unit = "frames/s"
+    rx_plain = repeated(
+        "rx: cantools decode_message", "baseline", _rates(n, repeats, plain_decode), unit
+    )
+    rx_crc = repeated(
+        "rx: cantools decode_message + check_profile2_crc",
+        "baseline",
+        _rates(n, repeats, plain_decode_and_crc),
+        unit,
+    )
+    rx_ours = repeated(
+        "rx: can_io RxSupervisor.process (decode+DLC+CRC+counter)",
+        "ours",
+        _rates(n, repeats, ours_supervise),
+        unit,
+    )
+    tx_plain = repeated(
+        "tx: cantools encode_message", "baseline", _rates(n, repeats, plain_encode), unit
+    )
+    tx_crc = repeated(
+        "tx: cantools encode_message + apply_profile2_crc",
+        "baseline",
+        _rates(n, repeats, plain_encode_and_crc),
+        unit,
+    )
+    tx_ours = repeated(
+        "tx: can_io Codec.encode (clamp+encode+E2E+can.Message)",
+        "ours",
+        _rates(n, repeats, ours_encode),
+        unit,
+    )
+    result = BenchResult(
+        name="codec",
+        title="codec: decode + supervise and encode + E2E, one thread",
+        baseline="plain cantools decode_message / encode_message of the same frames "
+        "(and with cantools' profile-2 CRC helpers)",
+        method=f"{n} frames per pass, {repeats} passes; value = median frames/s, min/max = spread",
+        figures=[rx_plain, rx_crc, rx_ours, tx_plain, tx_crc, tx_ours],
+        ratios=[
+            ratio(
+                "rx: cantools decode / ours (overhead)",
+                rx_plain.value,
+                rx_ours.value,
+                "= our time per frame / plain cantools; 1 = no overhead",
+            ),
+            ratio(
+                "rx: cantools decode+CRC / ours",
+                rx_crc.value,
+                rx_ours.value,
+                "= our time per frame / cantools doing the same CRC check; > 1: ours slower",
+            ),
+            ratio(
+                "tx: cantools encode / ours (overhead)",
+                tx_plain.value,
+                tx_ours.value,
+                "= our time per frame / plain cantools; 1 = no overhead",
+            ),
+            ratio(
+                "tx: cantools encode+CRC / ours",
+                tx_crc.value,
+                tx_ours.value,
+                "= our time per frame / cantools doing the same CRC; > 1: ours slower",
+            ),
+            ratio(
+                "rx: ours / 4,500 frames/s (500 kbit/s bus limit)",
+                rx_ours.value,
+                4500.0,
+                "how many fully loaded 500 kbit/s buses one core can supervise",
+            ),
+        ],
+        notes=[
+            "ours also does what plain decode does not: DLC, CRC and alive-counter checks, "
+            "validity and timeout bookkeeping (rx); clamping, NaN handling, counter and CRC, "
+            "can.Message construction (tx)"
+        ],
+    )
+    result.wall_s = time.perf_counter() - started
+    return [result]
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args()
+    for result in run(args.quick):
+        print(format_result(result))
     return 0
 
 

@@ -1,27 +1,40 @@
-"""Plant speed and convergence benchmark (reports figures, asserts nothing).
+"""Plant speed: real-time factor of one engagement at the default fidelity, against the
+variable-step reference solve (scipy ``solve_ivp``, LSODA and Radau) of the same equations,
+with the KPI difference between the two; the cost of one 1 ms ``Plant.step`` as the CAN nodes
+call it; numba's first-call time (compile with an empty cache, or load from a warm one); and
+the step-size / integrator convergence study behind the default.
 
-    .venv/bin/python benchmarks/plant_speed.py [--quick]
+Accuracy: the reference runs with rtol 1e-6, atol 1e-9 and max_step 1e-5 s (so it resolves
+the tooth contacts), i.e. at least as accurate as the fixed step; the KPI differences below say
+how close the fixed step is to it. The reference integrates the same compiled derivative
+function (``plant_sim.model.derivs``), so the ratio measures the integrator, not Python.
 
-Reports: numba first-call time (compile, or load from the on-disk cache), real-time factor of
-one engagement on one core (recording on, as offline; and the 1 ms Plant.step loop the CAN
-nodes use), a 25-point sweep over all cores, the step/integrator convergence study behind the
-default (symplectic Euler, 10 us), and the solve_ivp (LSODA/Radau) reference.
+Standalone: ``.venv/bin/python -m benchmarks.plant_speed [--quick]``
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import subprocess
 import sys
 import tempfile
 import time
 
-import numpy as np
+from benchmarks.report import BenchResult, Figure, format_result, ratio, repeated, single
+
+KPI_FIELDS = (
+    ("t_s_s", "engaging time t_s", "s"),
+    ("jerk_max_m_s3", "max |jerk|", "m/s^3"),
+    ("work_j", "shift-motor work W", "J"),
+    ("impact_speed_m_s", "sleeve impact speed", "m/s"),
+    ("friction_work_j", "friction work", "J"),
+)
 
 
 def first_call_seconds(fresh_cache: bool) -> float:
-    """Time to import and run one 1 ms step in a new process (compile if the cache is empty)."""
+    """Import + one 1 ms step in a new process (numba compiles if the cache is empty)."""
     code = (
         "import time; t=time.perf_counter();"
         "from plant_sim.params import load_params; from plant_sim.plant import Plant, PlantInputs;"
@@ -29,90 +42,175 @@ def first_call_seconds(fresh_cache: bool) -> float:
         "print(time.perf_counter()-t)"
     )
     env = dict(os.environ)
-    if fresh_cache:
-        env["NUMBA_CACHE_DIR"] = tempfile.mkdtemp(prefix="numba-bench-")
-    out = subprocess.run(
-        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
-    )
+    with tempfile.TemporaryDirectory(prefix="numba-bench-") as cache_dir:
+        if fresh_cache:
+            env["NUMBA_CACHE_DIR"] = cache_dir
+        out = subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+        )
     return float(out.stdout.strip().splitlines()[-1])
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true", help="skip the solve_ivp reference runs")
-    args = ap.parse_args()
+def _relative(ours: float, reference: float) -> float | None:
+    if not (math.isfinite(ours) and math.isfinite(reference)) or reference == 0:
+        return None
+    return (ours - reference) / abs(reference)
 
+
+def run(quick: bool) -> list[BenchResult]:
+    started = time.perf_counter()
     from plant_sim.driver import RPM, run_engagement
-    from plant_sim.experiments import run_sweep
-    from plant_sim.params import load_params, with_overrides
+    from plant_sim.params import load_params
     from plant_sim.plant import MotorMode, Plant, PlantInputs
+    from plant_sim.reference import reference_engagement
 
     params = load_params()
-    print(
-        f"cores: {os.cpu_count()}  step: {params.sim.step_s:g} s  "
-        f"integrator: {params.sim.integrator}"
+    figures: list[Figure] = []
+    if not quick:
+        figures.append(
+            single("numba first call, empty cache (compile)", "info", first_call_seconds(True), "s")
+        )
+    figures.append(
+        single(
+            "numba first call, warm cache (import + load)", "info", first_call_seconds(False), "s"
+        )
     )
-    print(f"first call, empty numba cache (compile): {first_call_seconds(True):.2f} s")
-    print(f"first call, warm numba cache:            {first_call_seconds(False):.2f} s")
 
-    run_engagement(params)  # warm up in this process
-    best = np.inf
-    for _ in range(5):
+    res = run_engagement(params)  # warm-up in this process
+    sim_s = float(res.trace.time_s[-1])
+    walls = []
+    for _ in range(2 if quick else 7):
         t0 = time.perf_counter()
         res = run_engagement(params)
-        best = min(best, time.perf_counter() - t0)
-    sim_s = res.trace.time_s[-1]
-    print(
-        f"engagement (recorded, offline path): {sim_s:.3f} s simulated in {best * 1e3:.1f} ms "
-        f"-> real-time factor {sim_s / best:.0f}"
+        walls.append(time.perf_counter() - t0)
+    ours_wall = repeated(
+        "engagement, fixed step (run_engagement)", "ours", [w * 1e3 for w in walls], "ms"
     )
+    ours_rtf = repeated("  real-time factor", "ours", [sim_s / w for w in walls], "x")
 
     plant = Plant(params, "spring", initial_gear=0, speed_difference_rad_s=30 * RPM)
     inputs = PlantInputs(150.0, True, MotorMode.TORQUE, 0.0, 0.0)
-    n = 1000
-    t0 = time.perf_counter()
-    for _ in range(n):
-        plant.step(inputs, 1e-3)
-    wall = time.perf_counter() - t0
-    print(
-        f"Plant.step(1 ms) loop: {wall / n * 1e6:.0f} us per call -> real-time factor "
-        f"{n * 1e-3 / wall:.0f}"
+    plant.step(inputs, 1e-3)
+    steps = 200 if quick else 1000
+    step_us = []
+    for _ in range(1 if quick else 5):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            plant.step(inputs, 1e-3)
+        step_us.append((time.perf_counter() - t0) / steps * 1e6)
+    step_fig = repeated("Plant.step(1 ms) as the CAN nodes call it", "ours", step_us, "us")
+    figures += [
+        single("simulated engagement", "info", sim_s * 1e3, "ms"),
+        ours_wall,
+        ours_rtf,
+        step_fig,
+        repeated("  real-time factor of Plant.step", "ours", [1e3 / u for u in step_us], "x"),
+    ]
+    ratios = []
+    notes = []
+    for method in ("LSODA",) if quick else ("LSODA", "Radau"):
+        t0 = time.perf_counter()
+        ref = reference_engagement(params, method=method, duration_s=sim_s)
+        ref_wall = time.perf_counter() - t0
+        figures.append(
+            single(
+                f"reference solve_ivp {method}",
+                "reference",
+                ref_wall * 1e3,
+                "ms",
+                note=f"{ref.n_rhs_evaluations} f-evals, success={ref.success}",
+            )
+        )
+        ratios.append(
+            ratio(
+                f"speed: {method} wall / fixed-step wall",
+                ref_wall * 1e3,
+                ours_wall.value,
+                "> 1: the fixed step is faster by this factor",
+            )
+        )
+        ours_kpi = res.metrics.as_dict()
+        ref_kpi = ref.metrics.as_dict()
+        for key, label, unit in KPI_FIELDS:
+            difference = float(ours_kpi[key]) - float(ref_kpi[key])
+            relative = _relative(float(ours_kpi[key]), float(ref_kpi[key]))
+            figures.append(
+                single(
+                    f"  KPI {label}: fixed - {method}",
+                    "reference",
+                    difference if math.isfinite(difference) else None,
+                    unit,
+                    note=f"ours {float(ours_kpi[key]):.6g}, ref {float(ref_kpi[key]):.6g}"
+                    + ("" if relative is None else f", {relative * 100:+.3f} %"),
+                )
+            )
+    if quick:
+        notes.append("quick: Radau reference and the empty-cache compile left out")
+    result = BenchResult(
+        name="plant",
+        title="plant: one engagement (spring synchronizer, 30 rpm, 150 N) at the default "
+        f"fidelity ({params.sim.integrator}, {params.sim.step_s:g} s)",
+        baseline="scipy solve_ivp (LSODA, Radau) of the same f(t, x, u, p), rtol 1e-6, "
+        "atol 1e-9, max_step 1e-5 s",
+        method="wall time of run_engagement (recording on, as offline) repeated; "
+        "the reference solved once over the same simulated time",
+        figures=figures,
+        ratios=ratios,
+        notes=notes,
     )
+    result.wall_s = time.perf_counter() - started
+    results = [result]
+    if not quick:
+        results.append(convergence(params))
+    return results
 
-    t0 = time.perf_counter()
-    out = run_sweep("force", params, values=np.linspace(100.0, 300.0, 25))
-    wall = time.perf_counter() - t0
-    engaged = sum(bool(r["engaged"]) for r in out.rows)
-    print(f"25-point force sweep, {os.cpu_count()} processes: {wall:.2f} s ({engaged}/25 engaged)")
 
-    print("\nconvergence (engagement, 30 rpm, 150 N): step, integrator -> t_s, max|jerk|, ms")
+def convergence(params: object) -> BenchResult:
+    """KPIs of the engagement against step size and integrator (accuracy, not timing)."""
+    from plant_sim.driver import run_engagement
+    from plant_sim.params import with_overrides
+
+    started = time.perf_counter()
+    figures: list[Figure] = []
     for method in ("symplectic_euler", "rk4"):
         for step in (4e-5, 2e-5, 1e-5, 5e-6, 2.5e-6):
-            p = with_overrides(params, {"sim.step_s": step, "sim.integrator": method})
+            overridden = with_overrides(params, {"sim.step_s": step, "sim.integrator": method})  # type: ignore[arg-type]
             t0 = time.perf_counter()
             try:
-                mt = run_engagement(p).metrics
-                line = f"t_s {mt.t_s_s:.4f} s  jerk {mt.jerk_max_m_s3:.3f} m/s^3"
+                metrics = run_engagement(overridden).metrics
+                wall_ms = (time.perf_counter() - t0) * 1e3
+                figures.append(
+                    single(
+                        f"{method} {step:.1e} s: t_s",
+                        "info",
+                        metrics.t_s_s * 1e3,
+                        "ms",
+                        note=f"max|jerk| {metrics.jerk_max_m_s3:.4f} m/s^3, {wall_ms:.0f} ms wall",
+                    )
+                )
             except Exception as exc:  # a diverging step size is a result here, not a crash
-                line = f"failed: {exc}"
-            print(f"  {step:8.1e} {method:17s} {line}  ({(time.perf_counter() - t0) * 1e3:.0f} ms)")
+                figures.append(
+                    single(f"{method} {step:.1e} s: t_s", "info", None, "ms", note=f"failed: {exc}")
+                )
+    result = BenchResult(
+        name="plant_convergence",
+        title="plant: engagement KPIs against step size and integrator",
+        baseline="the finest step (2.5e-6 s, rk4) as the converged answer",
+        method="run_engagement at each (integrator, step); accuracy study, timings for context",
+        figures=figures,
+    )
+    result.wall_s = time.perf_counter() - started
+    return result
 
-    if not args.quick:
-        from plant_sim.reference import reference_engagement
 
-        dur = float(res.trace.time_s[-1])
-        print(f"\nsolve_ivp reference over the same {dur:.3f} s (max_step 1e-5 s):")
-        print(f"  fixed step: t_s {res.metrics.t_s_s:.4f} s, jerk {res.metrics.jerk_max_m_s3:.3f}")
-        for method in ("LSODA", "Radau"):
-            t0 = time.perf_counter()
-            ref = reference_engagement(params, method=method, duration_s=dur)
-            print(
-                f"  {method:6s}: t_s {ref.metrics.t_s_s:.4f} s, jerk "
-                f"{ref.metrics.jerk_max_m_s3:.3f}, {ref.n_rhs_evaluations} f-evals, "
-                f"{time.perf_counter() - t0:.1f} s, {ref.message}"
-            )
+def main() -> int:
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args()
+    for result in run(args.quick):
+        print(format_result(result))
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

@@ -1,10 +1,17 @@
-"""Cost of one TCU cycle (inputs -> sequencer -> controllers -> guard -> outputs).
+"""Cost of one TCU cycle on the CAN path: decode inputs → RX supervision → sequencer →
+controller → output guard → encode + E2E, i.e. ``TcuNode.receive(frames)`` + ``TcuNode.tick``.
 
-Runs TcuCore.step at 1 ms steps in closed loop with a minimal inline gearbox (sleeve mass,
-motor inertia, vehicle inertia), shifting 1 -> 2 -> 1 repeatedly so every phase is timed,
-and prints median / p99 / max µs of ``step`` alone, overall and per phase. Asserts nothing.
+The TCU runs in closed loop with the project's plant behind its CAN nodes
+(:class:`plant_sim.nodes.PlantNodes`), frame to frame with one tick of transport delay and no
+bus in between, shifting 1 → 2 → 1 every second so every phase is timed. The input frames
+arrive at their DBC cycle times (SAC_Status every 1 ms, INV/TSM every 5 ms, VCU every 10 ms)
+with advancing alive counters and CRCs, exactly as the plant sends them. Only the TCU side is
+timed; the plant's own step is not counted. ``TcuCore.step`` is timed inside the same cycles
+through a thin wrapper, which splits the cycle into core and CAN work.
 
-Usage: .venv/bin/python benchmarks/tcu_cycle.py [--cycles 60000] [--strategy fuzzy-dual-pi]
+The baseline is the budget: the 1 ms base period.
+
+Standalone: ``.venv/bin/python -m benchmarks.tcu_cycle [--quick] [--strategy NAME]``
 """
 
 from __future__ import annotations
@@ -12,103 +19,114 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import gc
-import statistics
 import time
 from collections import defaultdict
+from typing import Any
 
+from benchmarks.report import BenchResult, distribution, format_result, ratio, single
+from can_io.codec import Codec
+from plant_sim.nodes import DriveScenario, PlantNodes, ShiftEvent
+from plant_sim.params import load_params
+from plant_sim.plant import Plant
 from tcu.config import STRATEGY_NAMES, TcuConfig
-from tcu.core import TcuCore
-from tcu.types import (
-    ActuatorState,
-    InverterState,
-    MotorMode,
-    ShiftPhase,
-    ShiftRequest,
-    TcuInputs,
-    TcuOutputs,
-)
+from tcu.node import TcuNode
+
+PERIOD_S = 0.001
 
 
-@dataclasses.dataclass
-class MiniGearbox:
-    """Just enough physics to walk the core through its phases (not the project's plant)."""
+def run(quick: bool, strategy: str = "fuzzy-dual-pi") -> list[BenchResult]:
+    started = time.perf_counter()
+    cycles = 3_000 if quick else 20_000
+    base = TcuConfig()
+    config = dataclasses.replace(base, strategy=dataclasses.replace(base.strategy, engage=strategy))
+    node = TcuNode(Codec(), config)
+    shifts = tuple(ShiftEvent(0.2 + k, 2 if k % 2 == 0 else 1) for k in range(cycles // 1000 + 1))
+    plant = Plant(
+        load_params(), "spring", initial_gear=1, vehicle_speed_m_s=8.0, motor_torque_nm=60.0
+    )
+    plant_nodes = PlantNodes(Codec(), plant, DriveScenario(60.0, shifts), record=False)
 
-    x_m: float = -0.0085
-    v_m_s: float = 0.0
-    motor_rad_s: float = 125.0
-    output_rad_s: float = 50.0
-    torque_nm: float = 0.0
-    gear: int = 1
-    request: ShiftRequest = ShiftRequest.NONE
+    core_ns: list[int] = []
+    real_step = node.core.step
 
-    def inputs(self, time_s: float) -> TcuInputs:
-        return TcuInputs(
-            time_s, self.x_m, self.v_m_s, 0.0, ActuatorState.ACTIVE, True,
-            self.motor_rad_s, self.torque_nm, InverterState.TORQUE, True,
-            self.output_rad_s, True, 80.0, self.request, 15.0, 0.0, True,
-        )  # fmt: skip
+    def timed_step(inputs: Any, dt_s: float) -> Any:
+        t0 = time.perf_counter_ns()
+        out = real_step(inputs, dt_s)
+        core_ns.append(time.perf_counter_ns() - t0)
+        return out
 
-    def step(self, out: TcuOutputs, dt_s: float) -> None:
-        goal = out.motor_torque_request_nm if out.motor_mode is MotorMode.TORQUE else 0.0
-        self.torque_nm += (goal - self.torque_nm) * 0.2
-        force = out.shift_force_request_n if out.shift_actuator_enable else 0.0
-        if not (self.gear and abs(self.torque_nm) > 5.0):
-            self.v_m_s += (force - 50.0 * self.v_m_s) / 2.5 * dt_s
-            self.x_m = max(-0.0085, min(0.0085, self.x_m + self.v_m_s * dt_s))
-        if abs(self.x_m) < 0.006:
-            self.gear = 0
-        elif not self.gear:
-            self.gear = 2 if self.x_m > 0 else 1
-        if self.gear:
-            ratio = 2.5 if self.gear == 1 else 1.3
-            self.output_rad_s += self.torque_nm * ratio / 135.0 * dt_s
-            self.motor_rad_s = self.output_rad_s * ratio
-        else:
-            self.motor_rad_s += self.torque_nm / 0.15 * dt_s
+    node.core.step = timed_step  # type: ignore[method-assign]
+    clock = time.perf_counter_ns
+    total_ns: list[int] = []
+    receive_ns: list[int] = []
+    per_phase: dict[str, list[int]] = defaultdict(list)
+    rx_frames = tx_frames = 0
+    to_tcu = plant_nodes.tick(0.0)
+    gc.collect()
+    for k in range(cycles):
+        now_s = k * PERIOD_S
+        t0 = clock()
+        node.receive(to_tcu, now_s)
+        t1 = clock()
+        out = node.tick(now_s)
+        t2 = clock()
+        total_ns.append(t2 - t0)
+        receive_ns.append(t1 - t0)
+        per_phase[node.phase.name].append(t2 - t0)
+        rx_frames += len(to_tcu)
+        tx_frames += len(out)
+        plant_nodes.receive(out, now_s)
+        to_tcu = plant_nodes.tick(now_s + PERIOD_S)
+    node.core.step = real_step  # type: ignore[method-assign]
+
+    def us(samples: list[int]) -> list[float]:
+        return [s / 1e3 for s in samples]
+
+    core_us = us(core_ns[-cycles:])
+    total_us = us(total_ns)
+    tick_rest_us = [t - r - c for t, r, c in zip(total_us, us(receive_ns), core_us, strict=True)]
+    total = distribution("whole cycle: receive + tick (CAN in -> CAN out)", "ours", total_us)
+    figures = [
+        total,
+        distribution("  receive(): decode + supervise the frames", "ours", us(receive_ns)),
+        distribution("  TcuCore.step: sequencer, control, guard", "ours", core_us),
+        distribution("  rest of tick: timeouts, input map, TX encode + E2E", "ours", tick_rest_us),
+        single("budget: base period", "baseline", PERIOD_S * 1e6, "us"),
+    ]
+    for phase, samples in per_phase.items():
+        figures.append(distribution(f"  phase {phase}", "info", us(samples)))
+    outputs = node.last_outputs
+    figures += [
+        single("shifts completed", "info", float(outputs.shift_count if outputs else 0), "count"),
+        single("frames in per cycle", "info", rx_frames / cycles, "frames"),
+        single("frames out per cycle", "info", tx_frames / cycles, "frames"),
+    ]
+    result = BenchResult(
+        name="tcu_cycle",
+        title=f"one TCU cycle, CAN in -> CAN out ({strategy}), {cycles} cycles of 1 ms",
+        baseline="the 1 ms base period (share of it used)",
+        method="TcuNode.receive + TcuNode.tick timed with perf_counter_ns in closed loop with "
+        "PlantNodes (frames at DBC cycle times, E2E on); plant time not counted; gc on",
+        figures=figures,
+        ratios=[
+            ratio("median share of the 1 ms period", total.median, PERIOD_S * 1e6, "< 1 fits"),
+            ratio("p99 share of the 1 ms period", total.p99, PERIOD_S * 1e6, "< 1 fits"),
+            ratio("max share of the 1 ms period", total.maximum, PERIOD_S * 1e6, "< 1 fits"),
+        ],
+        settings={"fault code at end": outputs.fault_code.name if outputs else "-"},
+        notes=["the TcuCore.step timing wrapper adds about 0.1 us to each cycle"],
+    )
+    result.wall_s = time.perf_counter() - started
+    return [result]
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cycles", type=int, default=60_000)
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
     parser.add_argument("--strategy", choices=STRATEGY_NAMES, default="fuzzy-dual-pi")
     args = parser.parse_args()
-    base = TcuConfig()
-    config = dataclasses.replace(
-        base, strategy=dataclasses.replace(base.strategy, engage=args.strategy)
-    )
-    core = TcuCore(config)
-    box = MiniGearbox()
-    dt_s = 0.001
-    per_phase: dict[ShiftPhase, list[int]] = defaultdict(list)
-    durations: list[int] = []
-    clock = time.perf_counter_ns
-    gc.collect()
-    for cycle in range(args.cycles):
-        if cycle % 1000 == 100:  # a new request every second, alternating gears
-            box.request = ShiftRequest.GEAR_2 if box.gear == 1 else ShiftRequest.GEAR_1
-        inputs = box.inputs(cycle * dt_s)
-        start = clock()
-        out = core.step(inputs, dt_s)
-        elapsed = clock() - start
-        durations.append(elapsed)
-        per_phase[out.phase].append(elapsed)
-        box.step(out, dt_s)
-
-    def line(label: str, samples: list[int]) -> str:
-        ordered = sorted(samples)
-        p99 = ordered[min(len(ordered) - 1, int(0.99 * len(ordered)))]
-        return (
-            f"{label:18s} n={len(ordered):6d}  median {statistics.median(ordered) / 1e3:6.1f} µs"
-            f"  p99 {p99 / 1e3:6.1f} µs  max {ordered[-1] / 1e3:7.1f} µs"
-        )
-
-    print(f"TcuCore.step, engage strategy {args.strategy}, {args.cycles} cycles of 1 ms")
-    print(line("all cycles", durations))
-    for phase in ShiftPhase:
-        if per_phase[phase]:
-            print(line(phase.name, per_phase[phase]))
-    print(f"shifts completed: {out.shift_count}, fault code: {out.fault_code.name}, "
-          f"guard clips: {core.guard.limited_count}")  # fmt: skip
+    for result in run(args.quick, args.strategy):
+        print(format_result(result))
     return 0
 
 

@@ -1,0 +1,134 @@
+"""Sweep throughput: engagement shifts per second with 1 and 2 worker processes.
+
+The points are Section 4 engagements (spring synchronizer, 30 rpm, shift force swept over
+100-300 N) run through :func:`plant_sim.experiments.map_points`, the same path as
+``plant-sim`` sweeps. With 2 workers it is measured twice: with a fresh
+``ProcessPoolExecutor`` (start-up, imports and numba cache load in each worker included, what a
+one-off sweep pays) and with a warm pool (steady-state throughput). The baseline is the serial
+run in this process (1 worker).
+
+Standalone: ``.venv/bin/python -m benchmarks.sweep_speed [--quick]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+from benchmarks.report import BenchResult, format_result, ratio, single
+
+
+def _burn(iterations: int) -> int:
+    """Pure-Python CPU work for the machine's parallelism control."""
+    total = 0
+    for i in range(iterations):
+        total += i * i
+    return total
+
+
+def parallel_control(iterations: int, tasks: int = 8) -> float:
+    """Speed-up of 2 processes over 1 on plain CPU-bound Python: what this machine allows."""
+    t0 = time.perf_counter()
+    for _ in range(tasks):
+        _burn(iterations)
+    serial_s = time.perf_counter() - t0
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        list(pool.map(_burn, [10, 10]))
+        t0 = time.perf_counter()
+        list(pool.map(_burn, [iterations] * tasks))
+        parallel_s = time.perf_counter() - t0
+    return serial_s / parallel_s
+
+
+def run(quick: bool) -> list[BenchResult]:
+    started = time.perf_counter()
+    from plant_sim.experiments import PointSpec, map_points, run_point
+    from plant_sim.params import load_params, params_to_dict
+
+    points = 4 if quick else 120
+    params = params_to_dict(load_params())
+    specs = [
+        PointSpec(params, shift_force_n=100.0 + 200.0 * i / max(1, points - 1), label=f"p{i}")
+        for i in range(points)
+    ]
+    run_point(specs[0])  # warm this process (numba cache load)
+
+    t0 = time.perf_counter()
+    serial = map_points(specs, workers=1)
+    serial_s = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    cold = map_points(specs, workers=2)
+    cold_s = time.perf_counter() - t0
+
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        list(pool.map(run_point, specs[:2]))  # load the kernel in both workers
+        t0 = time.perf_counter()
+        warm = map_points(specs, workers=2, executor=pool)
+        warm_s = time.perf_counter() - t0
+
+    control = parallel_control(100_000 if quick else 2_000_000)
+    engaged = sum(bool(r.metrics["engaged"]) for r in serial)
+    same = all(
+        a.metrics == b.metrics == c.metrics for a, b, c in zip(serial, cold, warm, strict=True)
+    )
+    one = single("1 worker (serial, this process)", "baseline", points / serial_s, "shifts/s")
+    two_cold = single(
+        "2 workers, fresh process pool",
+        "ours",
+        points / cold_s,
+        "shifts/s",
+        note="pool start-up and worker imports included",
+    )
+    two_warm = single("2 workers, warm process pool", "ours", points / warm_s, "shifts/s")
+    result = BenchResult(
+        name="sweep",
+        title=f"sweep: {points} engagement points, shifts per second",
+        baseline="1 worker (serial)",
+        method="map_points over PointSpec engagements; wall time of the whole map",
+        figures=[
+            one,
+            two_cold,
+            two_warm,
+            single("points engaged", "info", float(engaged), f"of {points}"),
+            single(
+                "control: plain CPU-bound Python, 2 processes / 1",
+                "reference",
+                control,
+                "x",
+                note="the parallelism this machine gives right now",
+            ),
+        ],
+        ratios=[
+            ratio(
+                "speed-up, 2 warm workers / 1",
+                two_warm.value,
+                one.value,
+                f"ideal {min(2, os.cpu_count() or 1)} on this machine",
+            ),
+            ratio(
+                "speed-up, 2 fresh workers / 1",
+                two_cold.value,
+                one.value,
+                "< 1 means the sweep is too short to pay for the pool",
+            ),
+        ],
+        settings={"results identical across runs": str(same)},
+    )
+    result.wall_s = time.perf_counter() - started
+    return [result]
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args()
+    for result in run(args.quick):
+        print(format_result(result))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
