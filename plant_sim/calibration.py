@@ -248,8 +248,13 @@ def fit(
     max_evaluations: int = 60,
     jerk: JerkEvaluation = DEFAULT_JERK,
     log: Callable[[str], None] | None = None,
+    method: str = "least_squares",
 ) -> FitResult:
-    """Least-squares fit of ``free`` parameters (log-scaled, bounded) to the fit rows."""
+    """Fit ``free`` parameters (log-scaled, bounded) to the fit rows, minimising the sum of
+    squared relative errors: ``method`` "least_squares" (scipy trf, finite differences) or
+    "nelder-mead" (derivative-free, more robust against contact-event discontinuities)."""
+    if method not in ("least_squares", "nelder-mead"):
+        raise DataError(f"method must be least_squares or nelder-mead, got {method!r}")
     from scipy.optimize import least_squares
 
     fit_rows = [r for r in rows if r.fit and r.runnable]
@@ -277,16 +282,35 @@ def fit(
         return res
 
     r0 = fun(x0)
-    sol = least_squares(
-        fun,
-        x0,
-        bounds=(lo, hi),
-        diff_step=0.05,
-        max_nfev=max_evaluations,
-        x_scale=1.0,
-        method="trf",
-    )
-    x_best = sol.x if 0.5 * np.sum(sol.fun**2) <= 0.5 * np.sum(r0**2) else x0
+    if method == "least_squares":
+        sol = least_squares(
+            fun,
+            x0,
+            bounds=(lo, hi),
+            diff_step=0.05,
+            max_nfev=max_evaluations,
+            x_scale=1.0,
+            method="trf",
+        )
+        x_try, cost_try = sol.x, float(np.sum(sol.fun**2))
+    else:
+        # derivative-free: the contact events make the cost piecewise smooth at best
+        from scipy.optimize import minimize
+
+        res = minimize(
+            lambda x: float(np.sum(fun(x) ** 2)),
+            x0,
+            method="Nelder-Mead",
+            bounds=list(zip(lo, hi, strict=True)),
+            options={
+                "maxfev": max_evaluations,
+                "xatol": 1e-3,
+                "fatol": 1e-5,
+                "initial_simplex": _simplex(x0, lo, hi),
+            },
+        )
+        x_try, cost_try = res.x, float(res.fun)
+    x_best = x_try if cost_try <= float(np.sum(r0**2)) else x0
     best = with_x(x_best)
     cells = evaluate(best, rows, workers, jerk)
     return FitResult(
@@ -297,6 +321,17 @@ def fit(
         float(np.sqrt(np.mean(residuals(cells) ** 2))),
         n_eval,
     )
+
+
+def _simplex(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Initial simplex: each vertex moves one log-parameter by 15 % of its bound range."""
+    pts = [x0.copy()]
+    for i in range(len(x0)):
+        p = x0.copy()
+        step = 0.15 * (hi[i] - lo[i])
+        p[i] = p[i] + step if p[i] + step <= hi[i] else p[i] - step
+        pts.append(p)
+    return np.array(pts)
 
 
 def format_report(cells: Sequence[CellReport], rows: Sequence[MeasuredRow]) -> str:

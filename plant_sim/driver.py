@@ -182,7 +182,8 @@ def run_whole_shift(
                 phase, t_phase = "restore", t
         if phase == "restore":
             frac = min(1.0, (t - t_phase) / torque_ramp_s)
-            inp = PlantInputs(shift_force_n * 0.0, False, MotorMode.TORQUE, restore_target * frac)
+            # the constant force is kept while the torque comes back (no bounce off the stop)
+            inp = PlantInputs(shift_force_n, True, MotorMode.TORQUE, restore_target * frac)
             if frac >= 1.0 and done_at is None:
                 done_at = t
         plant.apply_inputs(inp)

@@ -150,7 +150,7 @@ SWEEPS: dict[str, Sweep] = {
         "Table 4: speed difference",
         "speed_difference_rpm",
         "rpm",
-        (20.0, 30.0, 40.0, 60.0, 90.0, 120.0),
+        (30.0, 40.0, 60.0, 90.0, 150.0, 240.0),
         paper_trend="dw up -> t_s down, jerk up; too large -> t_s and jerk up",
     ),
     "inertia": Sweep(

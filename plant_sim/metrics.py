@@ -99,6 +99,7 @@ class MetricConfig:
     """Thresholds of the metric definitions."""
 
     neutral_band_m: float = 0.3e-3  # |x| below this is neutral
+    contact_position_m: float = 1.1e-3  # |x| where the sleeve can first touch the synchronizer
     engaged_position_m: float = 9.8e-3  # |x| at or above this is engaged
     jerk: JerkEvaluation = DEFAULT_JERK
     engagement_post_s: float = 0.1  # the engagement jerk window ends this long after engaged
@@ -170,9 +171,16 @@ def compute_metrics(
     i_end = None
     if engaged_idx.size:
         i_end = int(engaged_idx[0])
-        before = np.flatnonzero(u[: i_end + 1] <= config.neutral_band_m)
+        # the engagement starts when the sleeve last leaves the neutral band before it first
+        # reaches the synchronizer (contact_position_m): wiggles in neutral before the
+        # engagement do not count, a bounce back into neutral after the first contact does
+        other = np.flatnonzero(u[: i_end + 1] < -config.neutral_band_m)
+        i_other = int(other[-1]) + 1 if other.size else 0
+        reach = np.flatnonzero(u[i_other : i_end + 1] >= config.contact_position_m)
+        i_contact = i_other + int(reach[0]) if reach.size else i_end
+        before = np.flatnonzero(u[i_other : i_contact + 1] <= config.neutral_band_m)
         if before.size:
-            i_start = int(before[-1])
+            i_start = i_other + int(before[-1])
             t_s = float(t[i_end] - t[i_start])
             seg = slice(i_start, i_end + 1)
             work = float(np.trapezoid(f[seg] * v[seg], t[seg]))

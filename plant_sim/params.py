@@ -46,9 +46,9 @@ class PowertrainParams:
     wheel_inertia_kg_m2: float = _p(
         1.2, "kg*m^2", "pos", "J_w two driven wheel hubs, rims and brake discs"
     )
-    gear1_ratio: float = _p(2.4, "-", "pos", "i_g1, typical two-speed EV first gear")
-    gear2_ratio: float = _p(1.2, "-", "pos", "i_g2, ratio step 2 (upshift target gear)")
-    final_drive_ratio: float = _p(4.5, "-", "pos", "i_0, overall 10.8 / 5.4")
+    gear1_ratio: float = _p(2.6, "-", "pos", "i_g1, typical two-speed EV first gear")
+    gear2_ratio: float = _p(1.3, "-", "pos", "i_g2, ratio step 2 (upshift target gear)")
+    final_drive_ratio: float = _p(4.5, "-", "pos", "i_0, overall 11.7 / 5.85")
     input_shaft_stiffness_nm_rad: float = _p(
         2.0e4, "N*m/rad", "pos", "k_1 EM rotor to input shaft (short splined shaft)"
     )
@@ -97,7 +97,7 @@ class SleeveParams:
     axial_damping_n_s_m: float = _p(150.0, "N*s/m", "nonneg", "c_s oil film + actuator")
     detent_peak_force_n: float = _p(15.0, "N", "nonneg", "F_r1 neutral ball detent peak")
     detent_width_m: float = _p(1.5e-3, "m", "pos", "detent acts for |x| < width")
-    ring_entry_m: float = _p(2.5e-3, "m", "pos", "u where the sleeve enters the ring gaps")
+    ring_entry_m: float = _p(3.5e-3, "m", "pos", "u where the sleeve enters the ring gaps")
     dog_entry_m: float = _p(8.0e-3, "m", "pos", "u where the sleeve enters the dog slots")
     engaged_position_m: float = _p(10.0e-3, "m", "pos", "u of the end stop (engaged)")
     engaged_detect_m: float = _p(9.8e-3, "m", "pos", "u above which the gear counts engaged")
@@ -121,8 +121,8 @@ class SleeveParams:
     )
     ring_contact_radius_m: float = _p(0.045, "m", "pos", "R sleeve/guide-ring teeth")
     dog_contact_radius_m: float = _p(0.045, "m", "pos", "R' sleeve/dog teeth")
-    ring_clearance_m: float = _p(0.25e-3, "m", "pos", "half circumferential play in a ring gap")
-    dog_clearance_m: float = _p(0.25e-3, "m", "pos", "half circumferential play in a dog slot")
+    ring_clearance_m: float = _p(0.35e-3, "m", "pos", "half circumferential play in a ring gap")
+    dog_clearance_m: float = _p(0.35e-3, "m", "pos", "half circumferential play in a dog slot")
     ring_contact_stiffness_n_m: float = _p(
         4.0e12, "N/m^n", "pos", "k_sg, all N teeth, F = k*delta^n"
     )
@@ -197,8 +197,10 @@ class InverterParams:
     torque_limit_nm: float = _p(250.0, "N*m", "pos", "peak EM torque")
     power_limit_w: float = _p(90.0e3, "W", "pos", "peak EM power")
     time_constant_s: float = _p(2.0e-3, "s", "pos", "current loop")
-    speed_kp_nm_s_rad: float = _p(5.0, "N*m*s/rad", "nonneg", "speed PI proportional gain")
-    speed_ki_nm_rad: float = _p(40.0, "N*m/rad", "nonneg", "speed PI integral gain")
+    speed_kp_nm_s_rad: float = _p(
+        10.0, "N*m*s/rad", "nonneg", "speed PI: critically damped at ~40 rad/s on J_m + J_g"
+    )
+    speed_ki_nm_rad: float = _p(200.0, "N*m/rad", "nonneg", "speed PI integral gain")
 
 
 @dataclass(frozen=True)

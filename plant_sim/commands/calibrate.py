@@ -34,6 +34,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "tyre damping, half-shaft stiffness, sleeve mass)",
     )
     parser.add_argument("--max-evaluations", type=int, default=40)
+    parser.add_argument(
+        "--method",
+        choices=("least_squares", "nelder-mead"),
+        default="least_squares",
+        help="optimiser (default least_squares)",
+    )
     parser.add_argument("--workers", type=int, default=None)
     parser.add_argument(
         "--write", type=Path, default=None, help="write the fitted parameter set to this TOML file"
@@ -75,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
             free,
             workers=args.workers,
             max_evaluations=args.max_evaluations,
+            method=args.method,
             log=print,
         )
     except cal.DataError as exc:
