@@ -174,10 +174,12 @@ class ConeSyncParams:
     )
     lug_stiffness_nm_rad: float = _p(3.0e4, "N*m/rad", "pos", "ring lug against hub slot")
     lug_damping_nm_s_rad: float = _p(1.0, "N*m*s/rad", "nonneg", "ring lug against hub slot")
-    cone_friction_coeff: float = _p(0.10, "-", "nonneg", "mu_c brass/steel in ATF")
+    cone_friction_coeff: float = _p(0.11, "-", "nonneg", "mu_c brass/steel in ATF")
     cone_radius_m: float = _p(0.040, "m", "pos", "R_c mean cone radius")
-    cone_half_angle_rad: float = _p(0.1134, "rad", "pos", "alpha 6.5 deg")
-    presync_force_n: float = _p(20.0, "N", "nonneg", "strut force pressing the ring on the cone")
+    cone_half_angle_rad: float = _p(
+        0.096, "rad", "pos", "alpha 5.5 deg: cone torque > index torque at beta = 45 deg (blocks)"
+    )
+    presync_force_n: float = _p(40.0, "N", "nonneg", "strut force pressing the ring on the cone")
     presync_start_m: float = _p(1.0e-3, "m", "pos", "u where the struts reach the ring")
     friction_speed_rad_s: float = _p(0.3, "rad/s", "pos", "tanh regularisation of cone friction")
 
