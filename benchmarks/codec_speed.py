@@ -20,7 +20,7 @@ import cantools
 import cantools.database
 from cantools.autosar.end_to_end import apply_profile2_crc, check_profile2_crc
 
-from benchmarks.report import BenchResult, format_result, ratio, repeated
+from benchmarks.report import BenchResult, format_result, ratio, repeated, single
 from can_io import Codec, RxSupervisor
 
 RX_MESSAGES = ["SAC_Status", "INV_Status", "TSM_Speeds", "VCU_Request", "VCU_Vehicle"]
@@ -30,6 +30,32 @@ TX_VALUES: dict[str, dict[str, float]] = {
     "TCU_MotorCmd": {"MotorModeRequest": 2, "MotorSpeedRequest_rad_s": 420.0},
     "TCU_Status": {"ShiftPhase": 4, "CurrentGear": 1, "TargetGear": 2},
 }
+
+
+def can_frame_bits(data_bytes: int, worst_case_stuffing: bool) -> int:
+    """Bits on the wire of one classic CAN data frame with an 11-bit identifier.
+
+    SOF 1 + identifier 11 + RTR 1 + IDE 1 + r0 1 + DLC 4 + data 8·n + CRC 15 are stuffed (one
+    stuff bit after five equal bits; worst case one per four bits after the first:
+    ⌊(34 + 8n − 1) / 4⌋); CRC delimiter 1 + ACK 2 + EOF 7 + intermission 3 are not.
+    """
+    stuffed = 34 + 8 * data_bytes
+    stuff_bits = (stuffed - 1) // 4 if worst_case_stuffing else 0
+    return stuffed + stuff_bits + 13
+
+
+def bus_limit_frames_s(bitrate_bit_s: float, data_bytes: int, worst_case_stuffing: bool) -> float:
+    """Most frames per second one classic CAN channel can carry back to back."""
+    return bitrate_bit_s / can_frame_bits(data_bytes, worst_case_stuffing)
+
+
+def contract_frames_s(codec: Codec) -> float:
+    """Frames per second the DBC's cyclic messages put on the bus (SIM_* frames left out)."""
+    return sum(
+        1.0 / spec.cycle_time_s
+        for spec in codec.messages.values()
+        if spec.cycle_time_s and not spec.name.startswith("SIM_")
+    )
 
 
 def _rates(frames: int, repeats: int, work: Callable[[], None]) -> list[float]:
@@ -129,13 +155,27 @@ def run(quick: bool) -> list[BenchResult]:
         _rates(n, repeats, ours_encode),
         unit,
     )
+    limits = [
+        single(
+            f"limit: 8-byte frames at {rate // 1000} kbit/s, {label}",
+            "reference",
+            bus_limit_frames_s(rate, 8, worst),
+            unit,
+            note=f"{can_frame_bits(8, worst)} bits per frame",
+        )
+        for rate in (500_000, 1_000_000)
+        for worst, label in ((False, "no stuffing"), (True, "worst-case stuffing"))
+    ]
+    limits.append(
+        single("contract traffic: all cyclic DBC messages", "info", contract_frames_s(codec), unit)
+    )
     result = BenchResult(
         name="codec",
         title="codec: decode + supervise and encode + E2E, one thread",
         baseline="plain cantools decode_message / encode_message of the same frames "
         "(and with cantools' profile-2 CRC helpers)",
         method=f"{n} frames per pass, {repeats} passes; value = median frames/s, min/max = spread",
-        figures=[rx_plain, rx_crc, rx_ours, tx_plain, tx_crc, tx_ours],
+        figures=[rx_plain, rx_crc, rx_ours, tx_plain, tx_crc, tx_ours, *limits],
         ratios=[
             ratio(
                 "rx: cantools decode / ours (overhead)",
@@ -162,10 +202,16 @@ def run(quick: bool) -> list[BenchResult]:
                 "= our time per frame / cantools doing the same CRC; > 1: ours slower",
             ),
             ratio(
-                "rx: ours / 4,500 frames/s (500 kbit/s bus limit)",
+                "rx: ours / 500 kbit/s limit (8 bytes, no stuffing)",
                 rx_ours.value,
-                4500.0,
+                limits[0].value,
                 "how many fully loaded 500 kbit/s buses one core can supervise",
+            ),
+            ratio(
+                "tx: ours / 1 Mbit/s limit (8 bytes, no stuffing)",
+                tx_ours.value,
+                limits[2].value,
+                "how many fully loaded 1 Mbit/s buses one core can fill",
             ),
         ],
         notes=[

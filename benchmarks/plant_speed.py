@@ -21,6 +21,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from typing import Any
 
 from benchmarks.report import BenchResult, Figure, format_result, ratio, repeated, single
 
@@ -49,6 +50,25 @@ def first_call_seconds(fresh_cache: bool) -> float:
             [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
         )
     return float(out.stdout.strip().splitlines()[-1])
+
+
+def step_split_us(plant: Any, inputs: Any, steps: int) -> tuple[float, float, float, int]:
+    """Mean µs of the three parts of ``Plant.step``: inputs, compiled kernel, outputs."""
+    apply_ns = kernel_ns = outputs_ns = 0
+    clock = time.perf_counter_ns
+    for _ in range(steps):
+        t0 = clock()
+        plant.apply_inputs(inputs)
+        t1 = clock()
+        plant.advance(1e-3)
+        t2 = clock()
+        plant.outputs()
+        t3 = clock()
+        apply_ns += t1 - t0
+        kernel_ns += t2 - t1
+        outputs_ns += t3 - t2
+    substeps = max(1, round(1e-3 / plant.params.sim.step_s))
+    return apply_ns / steps / 1e3, kernel_ns / steps / 1e3, outputs_ns / steps / 1e3, substeps
 
 
 def _relative(ours: float, reference: float) -> float | None:
@@ -99,12 +119,16 @@ def run(quick: bool) -> list[BenchResult]:
             plant.step(inputs, 1e-3)
         step_us.append((time.perf_counter() - t0) / steps * 1e6)
     step_fig = repeated("Plant.step(1 ms) as the CAN nodes call it", "ours", step_us, "us")
+    split = step_split_us(plant, inputs, steps)
     figures += [
         single("simulated engagement", "info", sim_s * 1e3, "ms"),
         ours_wall,
         ours_rtf,
         step_fig,
         repeated("  real-time factor of Plant.step", "ours", [1e3 / u for u in step_us], "x"),
+        single("  of which apply_inputs", "info", split[0], "us"),
+        single(f"  of which the compiled kernel ({split[3]} sub-steps)", "info", split[1], "us"),
+        single("  of which building PlantOutputs", "info", split[2], "us"),
     ]
     ratios = []
     notes = []
