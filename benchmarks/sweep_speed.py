@@ -17,7 +17,7 @@ import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 
-from benchmarks.report import BenchResult, format_result, ratio, single
+from benchmarks.report import BenchResult, format_result, ratio, repeated, single
 
 
 def _burn(iterations: int) -> int:
@@ -47,7 +47,7 @@ def run(quick: bool) -> list[BenchResult]:
     from plant_sim.experiments import PointSpec, map_points, run_point
     from plant_sim.params import load_params, params_to_dict
 
-    points = 4 if quick else 120
+    points = 4 if quick else 80
     params = params_to_dict(load_params())
     specs = [
         PointSpec(params, shift_force_n=100.0 + 200.0 * i / max(1, points - 1), label=f"p{i}")
@@ -55,48 +55,54 @@ def run(quick: bool) -> list[BenchResult]:
     ]
     run_point(specs[0])  # warm this process (numba cache load)
 
-    t0 = time.perf_counter()
-    serial = map_points(specs, workers=1)
-    serial_s = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    cold = map_points(specs, workers=2)
-    cold_s = time.perf_counter() - t0
-
+    repeats = 1 if quick else 3
+    serial_rates: list[float] = []
+    cold_rates: list[float] = []
+    warm_rates: list[float] = []
+    control_ratios: list[float] = []
+    same = True
     with ProcessPoolExecutor(max_workers=2) as pool:
         list(pool.map(run_point, specs[:2]))  # load the kernel in both workers
-        t0 = time.perf_counter()
-        warm = map_points(specs, workers=2, executor=pool)
-        warm_s = time.perf_counter() - t0
-
-    control = parallel_control(100_000 if quick else 2_000_000)
+        for _ in range(repeats):  # interleaved, so that all three see the same load
+            t0 = time.perf_counter()
+            serial = map_points(specs, workers=1)
+            serial_rates.append(points / (time.perf_counter() - t0))
+            t0 = time.perf_counter()
+            cold = map_points(specs, workers=2)
+            cold_rates.append(points / (time.perf_counter() - t0))
+            t0 = time.perf_counter()
+            warm = map_points(specs, workers=2, executor=pool)
+            warm_rates.append(points / (time.perf_counter() - t0))
+            same = same and all(
+                a.metrics == b.metrics == c.metrics
+                for a, b, c in zip(serial, cold, warm, strict=True)
+            )
+            control_ratios.append(parallel_control(100_000 if quick else 1_000_000))
     engaged = sum(bool(r.metrics["engaged"]) for r in serial)
-    same = all(
-        a.metrics == b.metrics == c.metrics for a, b, c in zip(serial, cold, warm, strict=True)
-    )
-    one = single("1 worker (serial, this process)", "baseline", points / serial_s, "shifts/s")
-    two_cold = single(
+    one = repeated("1 worker (serial, this process)", "baseline", serial_rates, "shifts/s")
+    two_cold = repeated(
         "2 workers, fresh process pool",
         "ours",
-        points / cold_s,
+        cold_rates,
         "shifts/s",
         note="pool start-up and worker imports included",
     )
-    two_warm = single("2 workers, warm process pool", "ours", points / warm_s, "shifts/s")
+    two_warm = repeated("2 workers, warm process pool", "ours", warm_rates, "shifts/s")
     result = BenchResult(
         name="sweep",
         title=f"sweep: {points} engagement points, shifts per second",
         baseline="1 worker (serial)",
-        method="map_points over PointSpec engagements; wall time of the whole map",
+        method=f"map_points over PointSpec engagements; wall time of the whole map; {repeats} "
+        "interleaved repeats (median, min/max)",
         figures=[
             one,
             two_cold,
             two_warm,
             single("points engaged", "info", float(engaged), f"of {points}"),
-            single(
+            repeated(
                 "control: plain CPU-bound Python, 2 processes / 1",
                 "reference",
-                control,
+                control_ratios,
                 "x",
                 note="the parallelism this machine gives right now",
             ),
