@@ -167,6 +167,48 @@ class Plant:
             self._diag,
         )
 
+    @classmethod
+    def in_gear(
+        cls,
+        params: PlantParams,
+        synchronizer: str = "spring",
+        gear: int = 1,
+        vehicle_speed_m_s: float = 10.0,
+        motor_torque_nm: float = 0.0,
+        record_every_s: float | None = None,
+    ) -> Plant:
+        """Start with ``gear`` engaged at the quasi-steady state of ``motor_torque_nm``."""
+        return cls(
+            params,
+            synchronizer,
+            gear,
+            vehicle_speed_m_s,
+            motor_torque_nm=motor_torque_nm,
+            record_every_s=record_every_s,
+        )
+
+    @classmethod
+    def in_neutral(
+        cls,
+        params: PlantParams,
+        synchronizer: str = "spring",
+        target_gear: int = 2,
+        vehicle_speed_m_s: float = 10.0,
+        speed_difference_rad_s: float = 0.0,
+        record_every_s: float | None = None,
+    ) -> Plant:
+        """Start in neutral, the ``target_gear`` dog gear ``speed_difference_rad_s`` faster than
+        the output shaft (motor_speed / i_gn - output_shaft_speed)."""
+        return cls(
+            params,
+            synchronizer,
+            0,
+            vehicle_speed_m_s,
+            speed_difference_rad_s=speed_difference_rad_s,
+            target_gear=target_gear,
+            record_every_s=record_every_s,
+        )
+
     # ------------------------------------------------------------------ stepping
     def step(self, inputs: PlantInputs, dt_s: float) -> PlantOutputs:
         """Advance exactly ``dt_s`` seconds (sub-stepped internally) and return the outputs."""

@@ -108,3 +108,14 @@ def test_rk4_integrator_option_runs(params) -> None:
     plant = Plant(p, "spring", initial_gear=1, vehicle_speed_m_s=10.0, motor_torque_nm=30.0)
     out = plant.step(PlantInputs(motor_mode=MotorMode.TORQUE, motor_torque_request_nm=30.0), 5e-3)
     assert out.engaged_gear == 1 and math.isfinite(out.vehicle_accel_m_s2)
+
+
+def test_named_constructors(params) -> None:
+    geared = Plant.in_gear(params, "cone", gear=2, vehicle_speed_m_s=20.0, motor_torque_nm=30.0)
+    assert geared.outputs().engaged_gear == 2
+    neutral = Plant.in_neutral(params, "spring", target_gear=1, speed_difference_rad_s=2.0)
+    out = neutral.outputs()
+    assert out.engaged_gear == 0 and out.sleeve_position_m == 0.0
+    ratio = params.powertrain.gear1_ratio
+    dw = out.motor_speed_rad_s / ratio - out.output_shaft_speed_rad_s
+    assert dw == pytest.approx(2.0, rel=1e-6)
