@@ -46,9 +46,9 @@ class PowertrainParams:
     wheel_inertia_kg_m2: float = _p(
         1.2, "kg*m^2", "pos", "J_w two driven wheel hubs, rims and brake discs"
     )
-    gear1_ratio: float = _p(2.6, "-", "pos", "i_g1, typical two-speed EV first gear")
-    gear2_ratio: float = _p(1.3, "-", "pos", "i_g2, ratio step 2 (upshift target gear)")
-    final_drive_ratio: float = _p(4.5, "-", "pos", "i_0, overall 11.7 / 5.85")
+    gear1_ratio: float = _p(2.4, "-", "pos", "i_g1, typical two-speed EV first gear")
+    gear2_ratio: float = _p(1.2, "-", "pos", "i_g2, ratio step 2 (upshift target gear)")
+    final_drive_ratio: float = _p(4.5, "-", "pos", "i_0, overall 10.8 / 5.4")
     input_shaft_stiffness_nm_rad: float = _p(
         2.0e4, "N*m/rad", "pos", "k_1 EM rotor to input shaft (short splined shaft)"
     )
