@@ -209,7 +209,8 @@ def convergence(params: object) -> BenchResult:
                         "info",
                         metrics.t_s_s * 1e3,
                         "ms",
-                        note=f"max|jerk| {metrics.jerk_max_m_s3:.4f} m/s^3, {wall_ms:.0f} ms wall",
+                        note=f"t_s {metrics.t_s_s * 1e3:.2f} ms, max|jerk| "
+                        f"{metrics.jerk_max_m_s3:.4f} m/s^3, {wall_ms:.0f} ms wall",
                     )
                 )
             except Exception as exc:  # a diverging step size is a result here, not a crash

@@ -15,6 +15,7 @@ so that the settings of one run never leak into another benchmark.
 
 Standalone: ``.venv/bin/python -m benchmarks.scheduler_lateness [--seconds 10] [--chunks 10]
 [--spin-us 200] [--fifo 50] [--cpu 1] [--gc-freeze] [--timer-slack-ns 1] [--json]``
+(``python benchmarks/scheduler_lateness.py`` works too)
 """
 
 from __future__ import annotations
@@ -25,6 +26,10 @@ import os
 import subprocess
 import sys
 import time
+from pathlib import Path
+
+if not __package__:  # run as a file (python benchmarks/NAME.py): make the package importable
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.report import (
     BenchResult,

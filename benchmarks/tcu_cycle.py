@@ -11,7 +11,8 @@ through a thin wrapper, which splits the cycle into core and CAN work.
 
 The baseline is the budget: the 1 ms base period.
 
-Standalone: ``.venv/bin/python -m benchmarks.tcu_cycle [--quick] [--strategy NAME]``
+Standalone: ``.venv/bin/python -m benchmarks.tcu_cycle [--quick] [--strategy NAME] [--cycles N]``
+(``python benchmarks/tcu_cycle.py`` works too)
 """
 
 from __future__ import annotations
@@ -19,9 +20,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import gc
+import sys
 import time
 from collections import defaultdict
+from pathlib import Path
 from typing import Any
+
+if not __package__:  # run as a file (python benchmarks/NAME.py): make the package importable
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.report import BenchResult, distribution, format_result, ratio, single
 from can_io.codec import Codec
@@ -34,9 +40,12 @@ from tcu.node import TcuNode
 PERIOD_S = 0.001
 
 
-def run(quick: bool, strategy: str = "fuzzy-dual-pi") -> list[BenchResult]:
+def run(
+    quick: bool, strategy: str = "fuzzy-dual-pi", cycles: int | None = None
+) -> list[BenchResult]:
     started = time.perf_counter()
-    cycles = 3_000 if quick else 20_000
+    if cycles is None:
+        cycles = 3_000 if quick else 20_000
     base = TcuConfig()
     config = dataclasses.replace(base, strategy=dataclasses.replace(base.strategy, engage=strategy))
     node = TcuNode(Codec(), config)
@@ -124,8 +133,11 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--strategy", choices=STRATEGY_NAMES, default="fuzzy-dual-pi")
+    parser.add_argument("--cycles", type=int, default=None, help="default 20000 (quick 3000)")
     args = parser.parse_args()
-    for result in run(args.quick, args.strategy):
+    if args.cycles is not None and args.cycles < 1:
+        parser.error("--cycles must be >= 1")
+    for result in run(args.quick, args.strategy, args.cycles):
         print(format_result(result))
     return 0
 
