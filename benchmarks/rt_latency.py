@@ -110,7 +110,7 @@ def measure(seconds: float, realtime: bool) -> BenchResult:
                 pending.clear()
 
         bus.recv = recv  # type: ignore[method-assign]
-        bus.send = send  # type: ignore[method-assign]
+        bus.send = send  # type: ignore[method-assign, assignment]
 
     errors: list[BaseException] = []
 

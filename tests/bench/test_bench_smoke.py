@@ -137,3 +137,17 @@ def test_distribution_and_ratio_helpers() -> None:
     assert ratio("r", 3.0, 2.0, "m").value == 1.5
     with pytest.raises(ValueError, match="role"):
         Figure("x", "mine", "us", 1.0)
+
+
+@pytest.mark.bench
+def test_real_time_settings_are_reported_for_both_configurations(
+    quick_run: tuple[dict[str, Any], str],
+) -> None:
+    document, _ = quick_run
+    by_name = {b["name"]: b for b in document["benchmarks"]}
+    for name in ("scheduler_lateness_default", "scheduler_lateness_realtime"):
+        assert by_name[name]["settings"]["real-time settings"], name
+    for name in ("rt_latency_default", "rt_latency_realtime"):
+        assert by_name[name]["settings"]["TCU thread real-time settings"], name
+    default = by_name["scheduler_lateness_default"]["settings"]["real-time settings"]
+    assert default.startswith("default scheduler")
