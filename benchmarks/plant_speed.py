@@ -34,6 +34,25 @@ KPI_FIELDS = (
 )
 
 
+REFERENCE_RUNS: tuple[tuple[str, str, dict[str, Any]], ...] = (
+    ("LSODA tight", "LSODA", {"rtol": 1e-6, "atol": 1e-9, "max_step_s": 1e-5}),
+    ("Radau tight", "Radau", {"rtol": 1e-6, "atol": 1e-9, "max_step_s": 1e-5}),
+    ("LSODA loose", "LSODA", {"rtol": 1e-3, "atol": 1e-6, "max_step_s": 2e-5}),
+)
+"""(label, method, tolerances): the first is the accuracy reference; the loose run is tuned to
+about the fixed step's own deviation from it (so its speed ratio is the like-for-like one)."""
+
+
+def _worst_deviation(kpi: dict[str, float | bool], reference: dict[str, float | bool]) -> str:
+    """Largest relative KPI difference (over :data:`KPI_FIELDS`) as text, e.g. ``0.19 %``."""
+    worst = 0.0
+    for key, _label, _unit in KPI_FIELDS:
+        relative = _relative(float(kpi[key]), float(reference[key]))
+        if relative is not None:
+            worst = max(worst, abs(relative))
+    return f"{worst * 100:.2f} %"
+
+
 def first_call_seconds(fresh_cache: bool) -> float:
     """Import + one 1 ms step in a new process (numba compiles if the cache is empty)."""
     code = (
@@ -132,35 +151,42 @@ def run(quick: bool) -> list[BenchResult]:
     ]
     ratios = []
     notes = []
-    for method in ("LSODA",) if quick else ("LSODA", "Radau"):
+    tight_kpi: dict[str, float | bool] | None = None
+    ours_kpi = res.metrics.as_dict()
+    runs = REFERENCE_RUNS[:1] if quick else REFERENCE_RUNS
+    for label, method, tolerances in runs:
         t0 = time.perf_counter()
-        ref = reference_engagement(params, method=method, duration_s=sim_s)
+        ref = reference_engagement(params, method=method, duration_s=sim_s, **tolerances)
         ref_wall = time.perf_counter() - t0
+        ref_kpi = ref.metrics.as_dict()
+        if tight_kpi is None:
+            tight_kpi = ref_kpi  # the first run is the accuracy reference for the others
         figures.append(
             single(
-                f"reference solve_ivp {method}",
+                f"reference solve_ivp {label}",
                 "reference",
                 ref_wall * 1e3,
                 "ms",
-                note=f"{ref.n_rhs_evaluations} f-evals, success={ref.success}",
+                note=f"{ref.n_rhs_evaluations} f-evals, success={ref.success}, worst KPI "
+                f"deviation from {REFERENCE_RUNS[0][0]} {_worst_deviation(ref_kpi, tight_kpi)}",
             )
         )
         ratios.append(
             ratio(
-                f"speed: {method} wall / fixed-step wall",
+                f"speed: {label} wall / fixed-step wall",
                 ref_wall * 1e3,
                 ours_wall.value,
                 "> 1: the fixed step is faster by this factor",
             )
         )
-        ours_kpi = res.metrics.as_dict()
-        ref_kpi = ref.metrics.as_dict()
-        for key, label, unit in KPI_FIELDS:
+        if ref_kpi is not tight_kpi:
+            continue
+        for key, kpi_label, unit in KPI_FIELDS:
             difference = float(ours_kpi[key]) - float(ref_kpi[key])
             relative = _relative(float(ours_kpi[key]), float(ref_kpi[key]))
             figures.append(
                 single(
-                    f"  KPI {label}: fixed - {method}",
+                    f"  KPI {kpi_label}: fixed - {label}",
                     "reference",
                     difference if math.isfinite(difference) else None,
                     unit,
@@ -168,14 +194,23 @@ def run(quick: bool) -> list[BenchResult]:
                     + ("" if relative is None else f", {relative * 100:+.3f} %"),
                 )
             )
+    if tight_kpi is not None:
+        notes.append(
+            f"fixed step: worst KPI deviation from {REFERENCE_RUNS[0][0]} "
+            f"{_worst_deviation(ours_kpi, tight_kpi)}; the loose LSODA run is the reference at "
+            "about the fixed step's accuracy"
+        )
     if quick:
-        notes.append("quick: Radau reference and the empty-cache compile left out")
+        notes.append(
+            "quick: the Radau and loose LSODA references and the empty-cache compile left out"
+        )
     result = BenchResult(
         name="plant",
         title="plant: one engagement (spring synchronizer, 30 rpm, 150 N) at the default "
         f"fidelity ({params.sim.integrator}, {params.sim.step_s:g} s)",
-        baseline="scipy solve_ivp (LSODA, Radau) of the same f(t, x, u, p), rtol 1e-6, "
-        "atol 1e-9, max_step 1e-5 s",
+        baseline="scipy solve_ivp of the same f(t, x, u, p): LSODA and Radau tight (rtol 1e-6, "
+        "atol 1e-9, max_step 1e-5 s), and LSODA loose (rtol 1e-3, atol 1e-6, max_step 2e-5 s) "
+        "at about the fixed step's accuracy",
         method="wall time of run_engagement (recording on, as offline) repeated; "
         "the reference solved once over the same simulated time",
         figures=figures,
