@@ -179,14 +179,23 @@ class SequencerConfig(_Section):
 class SpeedSyncConfig(_Section):
     """EM active speed synchronisation (paper Section 3.2 step 3, Fig. 8).
 
-    ``mode = "torque"``: the TCU runs a PI on dw = motor/i_target - output shaft (rad/s at the
-    output shaft) and requests a torque; ``mode = "speed"``: the TCU requests the target speed
-    i_target * output shaft speed and the inverter closes the loop.
+    The EM brings the speed difference dw = motor/i_target - output shaft (rad/s at the output
+    shaft) not to zero but to a small residual ``residual_rad_s`` that the synchronizer removes
+    (the paper engages "with a small speed difference", 30 rpm, eliminated by the torque
+    spring). The residual's sign is the shift's natural one: + towards gear 2 (upshift, the
+    dog gear turns faster than the sleeve), - towards gear 1, flipped when driving backwards.
+    SPEED_SYNCED: dw between 0 and the target, widened by ``tolerance_rad_s``, for ``hold_s``
+    (a normal shift comes from beyond the target, so about the residual is left; an abort to
+    the old gear, already synchronous, engages at once).
+    ``mode = "torque"``: the TCU's PI on dw - target requests a torque; ``mode = "speed"``: the
+    TCU requests the motor speed i_target * (output shaft + target) and the inverter closes
+    the loop.
     """
 
     SECTION: ClassVar[str] = "speed_sync"
     mode: str = _choice("torque", ("torque", "speed"))
-    threshold_rad_s: float = _num(30.0 * RPM_TO_RAD_S, 0.01, 100.0, "rad/s")
+    residual_rad_s: float = _num(30.0 * RPM_TO_RAD_S, 0.0, 50.0, "rad/s")
+    tolerance_rad_s: float = _num(5.0 * RPM_TO_RAD_S, 0.01, 20.0, "rad/s")
     hold_s: float = _num(0.01, 0.0, 1.0, "s")
     kp_nm_per_rad_s: float = _num(6.0, 0.0, 1e4, "N·m/(rad/s)")
     ki_nm_per_rad: float = _num(30.0, 0.0, 1e5, "N·m/rad")
@@ -283,10 +292,15 @@ class TcuConfig(_Section):
     guard: GuardConfig = field(default_factory=GuardConfig)
 
     def _check(self) -> None:
-        if self.guard.engage_speed_difference_max_rad_s < self.speed_sync.threshold_rad_s:
+        sync = self.speed_sync
+        if (
+            self.guard.engage_speed_difference_max_rad_s
+            < sync.residual_rad_s + sync.tolerance_rad_s
+        ):
             raise TcuConfigError(
                 "guard.engage_speed_difference_max_rad_s must be at least "
-                f"speed_sync.threshold_rad_s ({self.speed_sync.threshold_rad_s:g} rad/s)"
+                "speed_sync.residual_rad_s + speed_sync.tolerance_rad_s "
+                f"({sync.residual_rad_s + sync.tolerance_rad_s:g} rad/s)"
             )
         ramp_time_s = self.limits.motor_torque_max_nm / self.sequencer.torque_ramp_rate_nm_s
         for key in ("torque_reduction_budget_s", "torque_restore_budget_s"):

@@ -201,14 +201,15 @@ class TcuCore:
             mode = MotorMode.TORQUE
         elif phase is P.SPEED_SYNC and valid.inverter and valid.speed:
             ratio = self.ratios.get(seq.target_gear)
-            if ratio is not None:
+            target_rad_s = seq.sync_target_rad_s(inputs, valid)
+            if ratio is not None and math.isfinite(target_rad_s):
                 if self.speed_sync_torque_mode:
                     dw = inputs.motor_speed_rad_s / ratio - inputs.output_shaft_speed_rad_s
-                    self.torque_command_nm = self.speed_sync.update(dw, dt_s)
+                    self.torque_command_nm = self.speed_sync.update(dw - target_rad_s, dt_s)
                     mode = MotorMode.TORQUE
                 else:
                     self.torque_command_nm = 0.0
-                    speed_request_rad_s = inputs.output_shaft_speed_rad_s * ratio
+                    speed_request_rad_s = (inputs.output_shaft_speed_rad_s + target_rad_s) * ratio
                     mode = MotorMode.SPEED
         else:
             self.torque_command_nm = 0.0

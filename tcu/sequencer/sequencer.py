@@ -212,14 +212,14 @@ class Sequencer:
                 events.append((Event.NEUTRAL_REACHED, none))
         elif phase is P.SPEED_SYNC:
             dw = self.speed_difference_rad_s(inputs, valid, self.target_gear)
-            if abs(dw) < cfg.speed_sync.threshold_rad_s:  # NaN (unknown) never syncs
-                self.sync_hold_s += dt_s
-            else:
-                self.sync_hold_s = 0.0
-            if (
-                self.sync_hold_s >= cfg.speed_sync.hold_s
-                and abs(dw) < cfg.speed_sync.threshold_rad_s
-            ):
+            # synchronised: dw between zero and the residual target (same sign), widened by
+            # the tolerance; the PI aims at the target, so a normal shift enters this window
+            # from beyond the target and engages with about the residual left (NaN never syncs)
+            target = self.sync_target_rad_s(inputs, valid)
+            tolerance = cfg.speed_sync.tolerance_rad_s
+            within = min(0.0, target) - tolerance < dw < max(0.0, target) + tolerance
+            self.sync_hold_s = self.sync_hold_s + dt_s if within else 0.0
+            if within and self.sync_hold_s >= cfg.speed_sync.hold_s:
                 events.append((Event.SPEED_SYNCED, none))
         elif phase is P.ENGAGE:
             if valid.actuator and self._engaged_in(position_m, self.target_gear):
@@ -270,6 +270,19 @@ class Sequencer:
         if ratio is None or not (valid.inverter and valid.speed):
             return math.nan
         return inputs.motor_speed_rad_s / ratio - inputs.output_shaft_speed_rad_s
+
+    def sync_target_rad_s(self, inputs: TcuInputs, valid: Validity) -> float:
+        """The speed difference (rad/s) the synchronisation aims at for the target gear.
+
+        ``speed_sync.residual_rad_s`` with the shift's natural sign: + towards gear 2, -
+        towards gear 1; both flipped when the output shaft turns backwards. NaN if unknown.
+        """
+        if not valid.speed or self.target_gear not in (Gear.GEAR_1, Gear.GEAR_2):
+            return math.nan
+        sign = 1.0 if self.target_gear is Gear.GEAR_2 else -1.0
+        if inputs.output_shaft_speed_rad_s < 0.0:
+            sign = -sign
+        return sign * self.config.speed_sync.residual_rad_s
 
     def _engaged_in(self, position_m: float, gear: Gear) -> bool:
         threshold = self.config.geometry.engaged_threshold_m
