@@ -1,15 +1,24 @@
 """The same scenario as :func:`cosim.run.run_cosim`, without a bus: the TCU core and the plant
-coupled directly through their I/O types every 1 ms.
+coupled directly through their I/O types, tick by tick (1 ms).
 
-This is the reference the bus runs are compared against. What the bus adds, and this run
-does not have: one tick (1 ms) of transport delay each way, the DBC cycle times (the motor
-command and status every 5 ms, the VCU every 10 ms), and the signal resolution of the DBC.
+This is the reference the bus runs are compared against. With ``bus_timing=True`` (default)
+it reproduces when values travel on the bus, but not how they are encoded: each side sees the
+other's values one tick late (the lockstep transport delay), each message only in the ticks its
+DBC cycle time sends it (SAC_Status and TCU_ShiftCmd every 1 ms, INV_Status, TSM_Speeds and
+TCU_MotorCmd every 5 ms, the VCU messages every 10 ms), and the TCU's commands only once every
+input has arrived. What remains between this run and the bus run is what CAN adds on top: the
+DBC's signal resolution (1 µm, 0.05 rad/s, 0.01 N·m, 0.1 N, ...), E2E and supervision.
+
+With ``bus_timing=False`` the two are coupled ideally (no delay, every value every tick): the
+engagement then starts from a different residual speed difference and tooth phase, and the
+synchronizer's response to those is strongly nonlinear, so its KPIs are not a 5 % reference.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from can_io.codec import Codec
 from cosim.run import CosimScenario, with_strategy
 from plant_sim.driver import metric_config
 from plant_sim.metrics import ShiftMetrics, compute_metrics
@@ -18,9 +27,19 @@ from plant_sim.params import PlantParams, load_params
 from plant_sim.plant import Plant, PlantInputs, PlantOutputs
 from tcu.config import TcuConfig
 from tcu.core import TcuCore
-from tcu.types import ActuatorState, InverterState, ShiftPhase, ShiftRequest, TcuInputs
+from tcu.types import (
+    ActuatorState,
+    InverterState,
+    ShiftPhase,
+    ShiftRequest,
+    TcuInputs,
+    TcuOutputs,
+)
 
 TICK_S = 0.001
+_PLANT_MESSAGES = ("SAC_Status", "INV_Status", "TSM_Speeds", "VCU_Request", "VCU_Vehicle")
+_TCU_MESSAGES = ("TCU_ShiftCmd", "TCU_MotorCmd")
+_NO_COMMAND = PlantInputs()  # actuator disabled, motor off: what the plant does before commands
 
 
 @dataclass
@@ -30,29 +49,58 @@ class OfflineResult:
     recorder: TraceRecorder
 
 
-def _tcu_inputs(out: PlantOutputs, scenario: CosimScenario, now_s: float) -> TcuInputs:
-    request = 0
+def _cycle_ticks(codec: Codec, message_name: str) -> int:
+    cycle_s = codec.message(message_name).cycle_time_s
+    assert cycle_s is not None, f"{message_name} has no cycle time"
+    return max(1, round(cycle_s / TICK_S))
+
+
+def _request_at(scenario: CosimScenario, time_s: float) -> int:
+    gear = 0
     for event in scenario.shifts:
-        if event.at_s <= now_s:
-            request = event.gear
+        if event.at_s <= time_s + 1e-12:
+            gear = event.gear
+    return gear
+
+
+def _tcu_inputs(
+    seen: dict[str, tuple[float, PlantOutputs]], scenario: CosimScenario, now_s: float
+) -> TcuInputs:
+    sac = seen["SAC_Status"][1]
+    inv = seen["INV_Status"][1]
+    tsm = seen["TSM_Speeds"][1]
+    request_time_s, _ = seen["VCU_Request"]
+    vehicle = seen["VCU_Vehicle"][1]
     return TcuInputs(
         time_s=now_s,
-        sleeve_position_m=out.sleeve_position_m,
-        sleeve_velocity_m_s=out.sleeve_velocity_m_s,
-        shift_force_actual_n=out.shift_force_actual_n,
+        sleeve_position_m=sac.sleeve_position_m,
+        sleeve_velocity_m_s=sac.sleeve_velocity_m_s,
+        shift_force_actual_n=sac.shift_force_actual_n,
         actuator_state=ActuatorState.ACTIVE,
         actuator_valid=True,
-        motor_speed_rad_s=out.motor_speed_rad_s,
-        motor_torque_nm=out.motor_torque_nm,
+        motor_speed_rad_s=inv.motor_speed_rad_s,
+        motor_torque_nm=inv.motor_torque_nm,
         inverter_state=InverterState.TORQUE,
         inverter_valid=True,
-        output_shaft_speed_rad_s=out.output_shaft_speed_rad_s,
+        output_shaft_speed_rad_s=tsm.output_shaft_speed_rad_s,
         speed_valid=True,
         driver_torque_demand_nm=scenario.driver_torque_nm,
-        shift_request=ShiftRequest(request),
-        vehicle_speed_m_s=out.vehicle_speed_m_s,
-        vehicle_accel_m_s2=out.vehicle_accel_m_s2,
+        shift_request=ShiftRequest(_request_at(scenario, request_time_s)),
+        vehicle_speed_m_s=vehicle.vehicle_speed_m_s,
+        vehicle_accel_m_s2=vehicle.vehicle_accel_m_s2,
         vehicle_valid=True,
+    )
+
+
+def _plant_inputs(shift: TcuOutputs | None, motor: TcuOutputs | None) -> PlantInputs:
+    return PlantInputs(
+        shift_force_request_n=(
+            shift.shift_force_request_n if shift and shift.shift_actuator_enable else 0.0
+        ),
+        shift_actuator_enable=bool(shift and shift.shift_actuator_enable),
+        motor_mode=int(motor.motor_mode) if motor else _NO_COMMAND.motor_mode,
+        motor_torque_request_nm=motor.motor_torque_request_nm if motor else 0.0,
+        motor_speed_request_rad_s=motor.motor_speed_request_rad_s if motor else 0.0,
     )
 
 
@@ -60,8 +108,11 @@ def run_offline(
     scenario: CosimScenario,
     calibration: TcuConfig | None = None,
     plant_params: PlantParams | None = None,
+    *,
+    bus_timing: bool = True,
 ) -> OfflineResult:
     """Run ``scenario`` with the TCU core and the plant coupled directly (no CAN)."""
+    codec = Codec()
     params = plant_params or load_params()
     core = TcuCore(with_strategy(calibration or TcuConfig(), scenario.strategy))
     plant = Plant(
@@ -71,26 +122,55 @@ def run_offline(
         vehicle_speed_m_s=scenario.vehicle_speed_m_s,
         motor_torque_nm=scenario.driver_torque_nm,
     )
+    plant_cycles = {name: _cycle_ticks(codec, name) for name in _PLANT_MESSAGES}
+    tcu_cycles = {name: _cycle_ticks(codec, name) for name in _TCU_MESSAGES}
     recorder = TraceRecorder()
     phases: list[tuple[float, ShiftPhase]] = []
     outputs = plant.outputs()
+    # what each side has received so far: message -> (send time, values)
+    tcu_seen: dict[str, tuple[float, PlantOutputs]] = {}
+    plant_seen: dict[str, TcuOutputs] = {}
+    in_flight_to_tcu: dict[str, tuple[float, PlantOutputs]] = {}
+    in_flight_to_plant: dict[str, TcuOutputs] = {}
+    in_flight_to_plant_previous: dict[str, TcuOutputs] = {}
+    commands_from: int | None = None
     ticks = round(scenario.duration_s / TICK_S)
     for k in range(ticks):
         now_s = k * TICK_S
-        commands = core.step(_tcu_inputs(outputs, scenario, now_s), TICK_S)
-        if not phases or phases[-1][1] is not commands.phase:
+        # --- the TCU's tick: what the plant sent in the previous tick has arrived
+        if bus_timing:
+            tcu_seen.update(in_flight_to_tcu)
+            in_flight_to_tcu = {}
+        else:
+            tcu_seen = {name: (now_s, outputs) for name in _PLANT_MESSAGES}
+        if len(tcu_seen) == len(_PLANT_MESSAGES):
+            commands = core.step(_tcu_inputs(tcu_seen, scenario, now_s), TICK_S)
+            if commands_from is None:
+                commands_from = k
+        else:
+            commands = None  # INIT: no valid inputs yet, no command frames
+        if commands is not None and (not phases or phases[-1][1] is not commands.phase):
             phases.append((now_s, commands.phase))
-        outputs = plant.step(
-            PlantInputs(
-                shift_force_request_n=commands.shift_force_request_n,
-                shift_actuator_enable=commands.shift_actuator_enable,
-                motor_mode=int(commands.motor_mode),
-                motor_torque_request_nm=commands.motor_torque_request_nm,
-                motor_speed_request_rad_s=commands.motor_speed_request_rad_s,
-            ),
-            TICK_S,
-        )
+        if commands is not None and commands_from is not None:
+            for name, cycle in tcu_cycles.items():
+                if not bus_timing:
+                    plant_seen[name] = commands
+                elif (k - commands_from) % cycle == 0:
+                    in_flight_to_plant[name] = commands
+        # --- the plant's tick: what the TCU sent in the previous tick has arrived
+        if bus_timing:
+            plant_seen.update(in_flight_to_plant_previous)
+        inputs = _plant_inputs(plant_seen.get("TCU_ShiftCmd"), plant_seen.get("TCU_MotorCmd"))
+        if k == 0:
+            plant.apply_inputs(inputs)
+            outputs = plant.outputs()
+        else:
+            outputs = plant.step(inputs, TICK_S)
         recorder.append(outputs)
+        for name, cycle in plant_cycles.items():
+            if k % cycle == 0:
+                in_flight_to_tcu[name] = (now_s, outputs)
+        in_flight_to_plant_previous, in_flight_to_plant = in_flight_to_plant, {}
     shifts: list[tuple[float, int, ShiftMetrics]] = []
     events = list(scenario.shifts)
     config = metric_config(params)

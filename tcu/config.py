@@ -161,12 +161,15 @@ class SequencerConfig(_Section):
     torque_restore_budget_s: float = _num(0.5, 0.001, 10.0, "s")
     safe_neutral_budget_s: float = _num(0.5, 0.001, 10.0, "s")
     # rate limit of the EM torque command in ramps (N·m/s)
-    torque_ramp_rate_nm_s: float = _num(2500.0, 1.0, 1e6, "N·m/s")
+    torque_ramp_rate_nm_s: float = _num(1000.0, 1.0, 1e6, "N·m/s")
     # |reported EM torque| below this counts as zero torque
     torque_zero_tolerance_nm: float = _num(5.0, 0.0, 100.0, "N·m")
     # engagement attempts after the first (back off to neutral, re-sync, engage again)
     engage_retries: int = _num(1, 0, 10, "")
     plausibility_debounce_s: float = _num(0.02, 0.0, 1.0, "s")
+    # the sleeve must stay beyond the engaged threshold this long before torque comes back
+    # (a sleeve that bounces off the end stop is not engaged yet)
+    engaged_hold_s: float = _num(0.005, 0.0, 0.1, "s")
     # |motor/i_g - output shaft| allowed while in gear (at the output shaft)
     speed_plausibility_tolerance_rad_s: float = _num(10.0, 0.1, 1000.0, "rad/s")
     # how long a non-latching code (SHIFT_REJECTED, GUARD_LIMITED) stays visible
@@ -263,6 +266,10 @@ class StrategyConfig(_Section):
     SECTION: ClassVar[str] = "strategy"
     engage: str = _choice("fuzzy-dual-pi", STRATEGY_NAMES)
     disengage: str = _choice("dual-pi", STRATEGY_NAMES)
+    # once the sleeve is beyond the engaged threshold (end of ENGAGE, TORQUE_RESTORE) it is
+    # held against the end stop with this constant force instead of the engage strategy: a
+    # position loop at the end stop would pull a bouncing sleeve back out of the gear
+    hold_force_n: float = _num(50.0, 0.0, 500.0, "N")
     constant: ConstantForceConfig = field(default_factory=ConstantForceConfig)
     pi_position: PiPositionConfig = field(default_factory=PiPositionConfig)
     dual_pi: DualPiConfig = field(default_factory=DualPiConfig)

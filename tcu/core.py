@@ -74,6 +74,8 @@ class TcuCore:
         self.speed_sync_torque_mode = cfg.speed_sync.mode == "torque"
         self.ratios = {Gear.GEAR_1: cfg.geometry.gear1_ratio, Gear.GEAR_2: cfg.geometry.gear2_ratio}
         self.engaged_position_m = cfg.geometry.sleeve_engaged_position_m
+        self.engaged_threshold_m = cfg.geometry.engaged_threshold_m
+        self.hold_force_n = cfg.strategy.hold_force_n
         self.torque_max_nm = cfg.limits.motor_torque_max_nm
         self.ramp_rate_nm_s = cfg.sequencer.torque_ramp_rate_nm_s
         self.position_limit_m = 10.0 * cfg.geometry.travel_max_m  # beyond: a decoding error
@@ -188,9 +190,13 @@ class TcuCore:
         # --- shift force
         if valid.actuator:
             if phase is P.ENGAGE or phase is P.TORQUE_RESTORE:
-                # keep pushing to full depth while torque comes back (already engaged)
                 target_m = self._engaged_target_m(seq.target_gear)
-                force_n = self.engage_strategy.update(target_m, position_m, velocity_m_s, dt_s)
+                beyond = abs(position_m) >= self.engaged_threshold_m and position_m * target_m > 0
+                if beyond or phase is P.TORQUE_RESTORE:
+                    # at the end stop: hold it there while torque comes back
+                    force_n = math.copysign(self.hold_force_n, target_m)
+                else:
+                    force_n = self.engage_strategy.update(target_m, position_m, velocity_m_s, dt_s)
             elif phase is P.DISENGAGE or (phase is P.SAFE_NEUTRAL and not seq.neutral_confirmed):
                 force_n = self.disengage_strategy.update(0.0, position_m, velocity_m_s, dt_s)
 

@@ -94,6 +94,7 @@ class Sequencer:
         self.shift_count = 0
         self.pending_request = ShiftRequest.NONE
         self.sync_hold_s = 0.0
+        self.engaged_hold_s = 0.0
         self.implausible_s = 0.0
         self.last_events: list[Event] = []
         self._position_m = 0.0
@@ -222,7 +223,9 @@ class Sequencer:
             if within and self.sync_hold_s >= cfg.speed_sync.hold_s:
                 events.append((Event.SPEED_SYNCED, none))
         elif phase is P.ENGAGE:
-            if valid.actuator and self._engaged_in(position_m, self.target_gear):
+            engaged = valid.actuator and self._engaged_in(position_m, self.target_gear)
+            self.engaged_hold_s = self.engaged_hold_s + dt_s if engaged else 0.0
+            if engaged and self.engaged_hold_s >= cfg.sequencer.engaged_hold_s - _TIME_EPS_S:
                 events.append((Event.ENGAGED, none))
         elif phase is P.TORQUE_RESTORE and torque_command_nm == torque_goal_nm:
             events.append((Event.TORQUE_RESTORED, none))
@@ -365,6 +368,7 @@ class Sequencer:
         self.phase_time_s = 0.0
         self.phase_entries += 1
         self.sync_hold_s = 0.0
+        self.engaged_hold_s = 0.0
         self.implausible_s = 0.0
         if phase is P.INIT:
             self.engaged_gear = Gear.UNKNOWN
