@@ -123,7 +123,7 @@ def run(
             ratio("max share of the 1 ms period", total.maximum, PERIOD_S * 1e6, "< 1 fits"),
         ],
         settings={"fault code at end": outputs.fault_code.name if outputs else "-"},
-        notes=["the TcuCore.step timing wrapper adds about 0.1 us to each cycle"],
+        notes=["the TcuCore.step timing wrapper adds about 0.3 us to each cycle"],
     )
     result.wall_s = time.perf_counter() - started
     return [result]
