@@ -27,19 +27,15 @@ from __future__ import annotations
 
 import json
 import math
-import signal
 import time
-import tomllib
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import can
 
 from can_io.bus import (
-    BusConfig,
     BusesConfig,
     FrameRouter,
     distinct_buses,
@@ -49,6 +45,7 @@ from can_io.bus import (
 )
 from can_io.codec import Codec
 from can_io.lockstep import LockstepConfig, LockstepPort
+from can_io.service_support import override_buses, read_toml, stamped, stop_on_signals
 from can_io.trafficlog import TrafficLog
 from plant_sim.driver import metric_config
 from plant_sim.metrics import ShiftMetrics, compute_metrics
@@ -230,14 +227,7 @@ def plant_service_config_from_mapping(document: Mapping[str, Any]) -> PlantServi
 def load_plant_service_config(path: str | Path | None) -> PlantServiceConfig:
     if path is None:
         return PlantServiceConfig()
-    try:
-        with open(path, "rb") as handle:
-            document = tomllib.load(handle)
-    except OSError as exc:
-        raise PlantServiceConfigError(f"cannot read config file {path}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise PlantServiceConfigError(f"config file {path}: TOML syntax error: {exc}") from None
-    return plant_service_config_from_mapping(document)
+    return plant_service_config_from_mapping(read_toml(path, PlantServiceConfigError))
 
 
 def with_bus_overrides(
@@ -247,21 +237,7 @@ def with_bus_overrides(
     bitrate: int | None = None,
 ) -> PlantServiceConfig:
     """Apply ``--interface/--channel/--bitrate`` to both logical buses (command-line wins)."""
-    if interface is None and channel is None and bitrate is None:
-        return config
-
-    def patch(bus: BusConfig) -> BusConfig:
-        return replace(
-            bus,
-            interface=interface or bus.interface,
-            channel=channel or bus.channel,
-            bitrate=bitrate or bus.bitrate,
-        )
-
-    act, pt = patch(config.buses.act), patch(config.buses.pt)
-    if channel is not None or interface is not None:
-        pt = replace(pt, channel=act.channel, interface=act.interface)
-    return replace(config, buses=BusesConfig(act=act, pt=pt))
+    return replace(config, buses=override_buses(config.buses, interface, channel, bitrate))
 
 
 @dataclass(frozen=True)
@@ -330,17 +306,7 @@ class PlantService:
 
     def _log(self, frame: can.Message, now_s: float) -> None:
         assert self.log is not None
-        if self.port is not None:
-            frame = can.Message(
-                timestamp=now_s,
-                arbitration_id=frame.arbitration_id,
-                is_extended_id=frame.is_extended_id,
-                is_remote_frame=frame.is_remote_frame,
-                is_error_frame=frame.is_error_frame,
-                dlc=frame.dlc,
-                data=frame.data,
-            )
-        self.log.write(frame)
+        self.log.write(stamped(frame, now_s) if self.port is not None else frame)
 
     def lockstep_tick(self) -> None:
         """One lockstep tick (see :mod:`can_io.lockstep`)."""
@@ -362,16 +328,13 @@ class PlantService:
         """Run until the duration or SIGINT/SIGTERM."""
         duration_s = duration_s if duration_s is not None else self.config.duration_s
         ticks = None if duration_s is None else round(duration_s / TICK_S)
-        previous = _install_stop_handlers(self.request_stop)
-        try:
+        with stop_on_signals(self.request_stop):
             if self.port is not None:
                 self.start()
                 while not self._stopped and (ticks is None or self._tick_index < ticks):
                     self.lockstep_tick()
             else:
                 self._run_realtime(ticks)
-        finally:
-            _restore_handlers(previous)
 
     def _run_realtime(self, ticks: int | None) -> None:
         # absolute deadlines (no drift), coarse sleep then a short spin; a late tick is not
@@ -434,21 +397,3 @@ class PlantService:
         if self.log is not None:
             self.log.close()
         shutdown_buses(self.buses)
-
-
-_Handler = Callable[[int, FrameType | None], Any] | int | None
-
-
-def _install_stop_handlers(stop: Callable[[], None]) -> dict[int, _Handler]:
-    previous: dict[int, _Handler] = {}
-    try:
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            previous[signum] = signal.signal(signum, lambda _s, _f: stop())
-    except ValueError:  # not the main thread
-        pass
-    return previous
-
-
-def _restore_handlers(previous: dict[int, _Handler]) -> None:
-    for signum, handler in previous.items():
-        signal.signal(signum, handler if handler is not None else signal.SIG_DFL)

@@ -17,18 +17,14 @@ the calibration sections of :class:`tcu.config.TcuConfig` (``[geometry]``, ``[st
 from __future__ import annotations
 
 import math
-import signal
-import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import can
 
 from can_io.bus import (
-    BusConfig,
     BusesConfig,
     FrameRouter,
     distinct_buses,
@@ -38,6 +34,7 @@ from can_io.bus import (
 )
 from can_io.codec import Codec
 from can_io.lockstep import LockstepConfig, LockstepPort
+from can_io.service_support import override_buses, read_toml, stamped, stop_on_signals
 from can_io.trafficlog import TrafficLog
 from tcu.clock import NS_PER_S, Clock, ManualClock, WallClock, apply_realtime
 from tcu.config import TcuConfig, TcuConfigError, config_from_mapping
@@ -134,14 +131,7 @@ def load_service_config(path: str | Path | None) -> ServiceConfig:
     """Load the service configuration; ``None`` gives the defaults (virtual bus, realtime)."""
     if path is None:
         return ServiceConfig()
-    try:
-        with open(path, "rb") as handle:
-            document = tomllib.load(handle)
-    except OSError as exc:
-        raise ServiceConfigError(f"cannot read config file {path}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ServiceConfigError(f"config file {path}: TOML syntax error: {exc}") from None
-    return service_config_from_mapping(document)
+    return service_config_from_mapping(read_toml(path, ServiceConfigError))
 
 
 def with_bus_overrides(
@@ -151,21 +141,7 @@ def with_bus_overrides(
     bitrate: int | None = None,
 ) -> ServiceConfig:
     """Apply ``--interface/--channel/--bitrate`` to both logical buses (command-line wins)."""
-    if interface is None and channel is None and bitrate is None:
-        return config
-
-    def patch(bus: BusConfig) -> BusConfig:
-        return replace(
-            bus,
-            interface=interface or bus.interface,
-            channel=channel or bus.channel,
-            bitrate=bitrate or bus.bitrate,
-        )
-
-    act, pt = patch(config.buses.act), patch(config.buses.pt)
-    if channel is not None or interface is not None:
-        pt = replace(pt, channel=act.channel, interface=act.interface)
-    return replace(config, buses=BusesConfig(act=act, pt=pt))
+    return replace(config, buses=override_buses(config.buses, interface, channel, bitrate))
 
 
 @dataclass
@@ -288,18 +264,8 @@ class TcuService:
 
     def _log(self, frame: can.Message, now_s: float) -> None:
         assert self.log is not None
-        if self.port is not None:
-            # lockstep: simulated time stamps, so two runs give identical logs
-            frame = can.Message(
-                timestamp=now_s,
-                arbitration_id=frame.arbitration_id,
-                is_extended_id=frame.is_extended_id,
-                is_remote_frame=frame.is_remote_frame,
-                is_error_frame=frame.is_error_frame,
-                dlc=frame.dlc,
-                data=frame.data,
-            )
-        self.log.write(frame)
+        # lockstep: simulated time stamps, so two runs give identical logs
+        self.log.write(stamped(frame, now_s) if self.port is not None else frame)
 
     def start(self) -> None:
         """Announce this node to its lockstep peers (no-op in real time)."""
@@ -319,8 +285,7 @@ class TcuService:
     def run(self, duration_s: float | None = None) -> None:
         """Run until ``duration_s`` (or the configured duration) or SIGINT/SIGTERM."""
         duration_s = duration_s if duration_s is not None else self.config.duration_s
-        previous = _install_stop_handlers(self.request_stop)
-        try:
+        with stop_on_signals(self.request_stop):
             if self.port is None:
                 sched = self.config.calibration.scheduler
                 self.realtime_report = apply_realtime(
@@ -335,8 +300,6 @@ class TcuService:
                 ticks = None if duration_s is None else round(duration_s / self.base_period_s)
                 while not self._stopped and (ticks is None or self._tick_index < ticks):
                     self.lockstep_tick()
-        finally:
-            _restore_handlers(previous)
 
     def request_stop(self) -> None:
         """Ask the loop to end after the current tick (signal-safe)."""
@@ -353,22 +316,3 @@ class TcuService:
                 self._log(frame, now_s)
             self.log.close()
         shutdown_buses(self.buses)
-
-
-_Handler = Callable[[int, FrameType | None], Any] | int | None
-
-
-def _install_stop_handlers(stop: Callable[[], None]) -> dict[int, _Handler]:
-    """SIGINT/SIGTERM end the loop cleanly; only possible from the main thread."""
-    previous: dict[int, _Handler] = {}
-    try:
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            previous[signum] = signal.signal(signum, lambda _s, _f: stop())
-    except ValueError:  # not the main thread (tests, the in-process demo's threads)
-        pass
-    return previous
-
-
-def _restore_handlers(previous: dict[int, _Handler]) -> None:
-    for signum, handler in previous.items():
-        signal.signal(signum, handler if handler is not None else signal.SIG_DFL)

@@ -32,7 +32,12 @@ def test_upshift_completes_over_the_bus_and_matches_the_offline_run(
 ) -> None:
     scenario = CosimScenario.single_shift(synchronizer=synchronizer, strategy=strategy)
     bus = run_cosim(scenario)
-    phases = [p.phase for p in bus.phases]
+    # one entry per phase (a change of the shown fault code alone adds an entry too)
+    phases = [
+        p.phase
+        for i, p in enumerate(bus.phases)
+        if i == 0 or p.phase is not bus.phases[i - 1].phase
+    ]
     assert phases[:7] == [
         ShiftPhase.INIT,
         ShiftPhase.IN_GEAR,
@@ -50,8 +55,8 @@ def test_upshift_completes_over_the_bus_and_matches_the_offline_run(
     assert shift.metrics.engaged
 
     offline = run_offline(scenario)
-    (_, _, reference) = offline.shifts
-    for name in ("t_s_s", "jerk_max_m_s3", "work_j"):
+    ((_, _, reference),) = offline.shifts
+    for name in ("t_s_s", "t_p_s", "jerk_engagement_max_m_s3", "work_j"):
         ours, ref = getattr(shift.metrics, name), getattr(reference, name)
         assert math.isfinite(ours) and math.isfinite(ref)
         assert abs(ours - ref) <= KPI_TOLERANCE * abs(ref), (name, ours, ref)
