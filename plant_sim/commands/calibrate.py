@@ -45,6 +45,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--write", type=Path, default=None, help="write the fitted parameter set to this TOML file"
     )
     parser.add_argument(
+        "--jerk-cutoff-hz",
+        type=float,
+        default=30.0,
+        help="Butterworth low-pass cutoff of the jerk evaluation, one setting for every cell "
+        "(default 30, as the experiments)",
+    )
+    parser.add_argument(
+        "--jerk-rate-hz",
+        type=float,
+        default=1000.0,
+        help="acceleration sample rate for jerk (default 1000)",
+    )
+    parser.add_argument(
         "--report-only",
         action="store_true",
         help="no fit: only print each cell's error for --params",
@@ -55,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
     import tomli_w
 
     from plant_sim import calibration as cal
+    from plant_sim.metrics import DEFAULT_JERK, JerkEvaluation
     from plant_sim.params import ParameterError, load_params, params_to_dict
 
     try:
@@ -65,9 +79,18 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     if args.max_evaluations < 1:
         raise UserError("--max-evaluations must be >= 1")
+    try:
+        jerk = JerkEvaluation(
+            args.jerk_rate_hz,
+            args.jerk_cutoff_hz,
+            DEFAULT_JERK.filter_order,
+            DEFAULT_JERK.zero_phase,
+        )
+    except ValueError as exc:
+        raise UserError(f"jerk evaluation: {exc}") from None
     t0 = time.perf_counter()
     if args.report_only:
-        cells = cal.evaluate(params, rows, args.workers)
+        cells = cal.evaluate(params, rows, args.workers, jerk)
         print(cal.format_report(cells, rows))
         return 0
     print(
@@ -83,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
             max_evaluations=args.max_evaluations,
             method=args.method,
             log=print,
+            jerk=jerk,
         )
     except cal.DataError as exc:
         raise UserError(str(exc)) from None

@@ -147,3 +147,14 @@ def test_calibrate_report_prints_every_cell(capsys) -> None:
     assert main(["calibrate", "--report-only", "--workers", "2"]) == 0
     out = capsys.readouterr().out
     assert out.count("%") >= 22 and "within +-20 %" in out
+
+
+def test_calibrate_jerk_cutoff_is_one_setting_and_bad_values_are_one_line(capsys) -> None:
+    assert main(["calibrate", "--report-only", "--workers", "1", "--jerk-cutoff-hz", "20"]) == 0
+    low = capsys.readouterr().out
+    assert main(["calibrate", "--report-only", "--workers", "1"]) == 0
+    default = capsys.readouterr().out
+    assert low != default  # the cutoff reaches every jerk cell
+    assert main(["calibrate", "--report-only", "--jerk-cutoff-hz", "900"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "cutoff_hz" in err

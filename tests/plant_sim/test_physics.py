@@ -146,3 +146,39 @@ def test_in_gear_acceleration_matches_the_force_balance(params: PlantParams) -> 
     assert out.engaged_gear == 1
     assert out.vehicle_accel_m_s2 == pytest.approx(a_expected, rel=0.01)
     assert out.motor_speed_rad_s == pytest.approx(w_m, rel=1e-3)
+
+
+PHASES = (0.0, 0.25, 0.5, 0.75, 1.0)
+
+
+@pytest.mark.parametrize("dw_rpm", [-60.0, -30.0, 30.0, 45.0, 60.0])
+def test_engages_at_the_tcu_residual_from_any_tooth_phase(params: PlantParams, dw_rpm) -> None:
+    """The TCU starts the engagement at a residual of about 30 rpm in the shift's natural
+    direction; the spring synchronizer must engage from any tooth phase, both signs."""
+    for phase in PHASES:
+        p = with_overrides(params, {"sleeve.initial_phase_fraction": phase})
+        res = run_engagement(p, "spring", dw_rpm * RPM, 150.0)
+        assert res.metrics.engaged, (dw_rpm, phase)
+        assert res.metrics.t_s_s < 0.2, (dw_rpm, phase, res.metrics.t_s_s)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known model deviation: with the dog slots half a pitch behind the guide-ring gaps "
+    "the shift force alone cannot wind the spring far enough (index torque 5.8 N*m at 150 N "
+    "< k_sp * offset 9.8 N*m); below about 25 rpm the sleeve stays blocked; see docs/model.md",
+)
+def test_engages_at_small_residual_speed_differences(params: PlantParams) -> None:
+    for dw_rpm in (0.0, 5.0, 10.0, 20.0, -10.0):
+        for phase in PHASES:
+            p = with_overrides(params, {"sleeve.initial_phase_fraction": phase})
+            assert run_engagement(p, "spring", dw_rpm * RPM, 150.0).metrics.engaged
+
+
+def test_a_sleeve_stopped_just_short_of_the_end_stop_counts_engaged(params: PlantParams) -> None:
+    """The TCU releases the force at its own threshold (9.5 mm); flank friction can hold the
+    sleeve a fraction of a millimetre short of the stop. Plant and metrics call it engaged."""
+    plant = Plant(params, "spring", initial_gear=1, vehicle_speed_m_s=10.0)
+    plant.x[m.X_S] = -(params.sleeve.engaged_position_m - 0.3e-3)  # 9.7 mm, in the dog slots
+    out = plant.step(PlantInputs(0.0, False, MotorMode.TORQUE, 0.0), 1e-3)
+    assert out.engaged_gear == 1
