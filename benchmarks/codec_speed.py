@@ -20,7 +20,7 @@ import cantools
 import cantools.database
 from cantools.autosar.end_to_end import apply_profile2_crc, check_profile2_crc
 
-from benchmarks.report import BenchResult, format_result, ratio, repeated, single
+from benchmarks.report import BenchResult, format_result, paired_ratio, ratio, repeated, single
 from can_io import Codec, RxSupervisor
 
 RX_MESSAGES = ["SAC_Status", "INV_Status", "TSM_Speeds", "VCU_Request", "VCU_Vehicle"]
@@ -125,35 +125,31 @@ def run(quick: bool) -> list[BenchResult]:
             codec.encode(name, TX_VALUES[name], counter=i % 16)
 
     unit = "frames/s"
-    rx_plain = repeated(
-        "rx: cantools decode_message", "baseline", _rates(n, repeats, plain_decode), unit
-    )
+    variants = {
+        "rx_plain": plain_decode,
+        "rx_crc": plain_decode_and_crc,
+        "rx_ours": ours_supervise,
+        "tx_plain": plain_encode,
+        "tx_crc": plain_encode_and_crc,
+        "tx_ours": ours_encode,
+    }
+    rates: dict[str, list[float]] = {key: [] for key in variants}
+    for _ in range(repeats):  # interleaved: one pass of every variant, then the next pass
+        for key, work in variants.items():
+            rates[key] += _rates(n, 1, work)
+    rx_plain = repeated("rx: cantools decode_message", "baseline", rates["rx_plain"], unit)
     rx_crc = repeated(
-        "rx: cantools decode_message + check_profile2_crc",
-        "baseline",
-        _rates(n, repeats, plain_decode_and_crc),
-        unit,
+        "rx: cantools decode_message + check_profile2_crc", "baseline", rates["rx_crc"], unit
     )
     rx_ours = repeated(
-        "rx: can_io RxSupervisor.process (decode+DLC+CRC+counter)",
-        "ours",
-        _rates(n, repeats, ours_supervise),
-        unit,
+        "rx: can_io RxSupervisor.process (decode+DLC+CRC+counter)", "ours", rates["rx_ours"], unit
     )
-    tx_plain = repeated(
-        "tx: cantools encode_message", "baseline", _rates(n, repeats, plain_encode), unit
-    )
+    tx_plain = repeated("tx: cantools encode_message", "baseline", rates["tx_plain"], unit)
     tx_crc = repeated(
-        "tx: cantools encode_message + apply_profile2_crc",
-        "baseline",
-        _rates(n, repeats, plain_encode_and_crc),
-        unit,
+        "tx: cantools encode_message + apply_profile2_crc", "baseline", rates["tx_crc"], unit
     )
     tx_ours = repeated(
-        "tx: can_io Codec.encode (clamp+encode+E2E+can.Message)",
-        "ours",
-        _rates(n, repeats, ours_encode),
-        unit,
+        "tx: can_io Codec.encode (clamp+encode+E2E+can.Message)", "ours", rates["tx_ours"], unit
     )
     limits = [
         single(
@@ -174,31 +170,32 @@ def run(quick: bool) -> list[BenchResult]:
         title="codec: decode + supervise and encode + E2E, one thread",
         baseline="plain cantools decode_message / encode_message of the same frames "
         "(and with cantools' profile-2 CRC helpers)",
-        method=f"{n} frames per pass, {repeats} passes; value = median frames/s, min/max = spread",
+        method=f"{n} frames per pass, {repeats} interleaved passes of every variant; value = "
+        "median frames/s, min/max = spread",
         figures=[rx_plain, rx_crc, rx_ours, tx_plain, tx_crc, tx_ours, *limits],
         ratios=[
-            ratio(
+            paired_ratio(
                 "rx: cantools decode / ours (overhead)",
-                rx_plain.value,
-                rx_ours.value,
+                rates["rx_plain"],
+                rates["rx_ours"],
                 "= our time per frame / plain cantools; 1 = no overhead",
             ),
-            ratio(
+            paired_ratio(
                 "rx: cantools decode+CRC / ours",
-                rx_crc.value,
-                rx_ours.value,
+                rates["rx_crc"],
+                rates["rx_ours"],
                 "= our time per frame / cantools doing the same CRC check; > 1: ours slower",
             ),
-            ratio(
+            paired_ratio(
                 "tx: cantools encode / ours (overhead)",
-                tx_plain.value,
-                tx_ours.value,
+                rates["tx_plain"],
+                rates["tx_ours"],
                 "= our time per frame / plain cantools; 1 = no overhead",
             ),
-            ratio(
+            paired_ratio(
                 "tx: cantools encode+CRC / ours",
-                tx_crc.value,
-                tx_ours.value,
+                rates["tx_crc"],
+                rates["tx_ours"],
                 "= our time per frame / cantools doing the same CRC; > 1: ours slower",
             ),
             ratio(

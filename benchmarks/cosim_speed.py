@@ -19,7 +19,15 @@ import subprocess
 import sys
 import time
 
-from benchmarks.report import BenchResult, Figure, format_result, ratio, repeated, single
+from benchmarks.report import (
+    BenchResult,
+    Figure,
+    format_result,
+    paired_ratio,
+    ratio,
+    repeated,
+    single,
+)
 
 _FIRST_CALL = (
     "import time; t0=time.perf_counter();"
@@ -45,14 +53,13 @@ def run(quick: bool) -> list[BenchResult]:
     scenario = CosimScenario.single_shift()
     result = run_cosim(scenario)  # warm-up
     repeats = 1 if quick else 5
+    run_offline(scenario)  # warm-up
     bus_walls = []
-    for _ in range(repeats):
+    offline_walls = []
+    for _ in range(repeats):  # interleaved, so that both see the same load
         t0 = time.perf_counter()
         result = run_cosim(scenario)
         bus_walls.append(time.perf_counter() - t0)
-    offline_walls = []
-    run_offline(scenario)
-    for _ in range(repeats):
         t0 = time.perf_counter()
         run_offline(scenario)
         offline_walls.append(time.perf_counter() - t0)
@@ -87,14 +94,15 @@ def run(quick: bool) -> list[BenchResult]:
         name="cosim_lockstep",
         title=f"lockstep co-simulation, TCU + plant on the virtual bus, {sim_s:g} s single shift",
         baseline="real time (1.0) and the bus-free reference coupling (run_offline)",
-        method=f"wall time of run_cosim(CosimScenario.single_shift()), {repeats} warm runs",
+        method=f"wall time of run_cosim(CosimScenario.single_shift()), {repeats} warm runs "
+        "interleaved with the bus-free run",
         figures=figures,
         ratios=[
             ratio("faster than real time", bus.value, 1.0, "> 1: faster than a HIL rig"),
-            ratio(
+            paired_ratio(
                 "bus run / bus-free run (speed)",
-                bus.value,
-                offline.value,
+                offline_walls,
+                bus_walls,
                 "< 1: the share of speed the CAN path leaves",
             ),
         ],

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -155,6 +156,11 @@ def run(quick: bool) -> list[BenchResult]:
     ours_kpi = res.metrics.as_dict()
     runs = REFERENCE_RUNS[:1] if quick else REFERENCE_RUNS
     for label, method, tolerances in runs:
+        adjacent_ms = []  # the fixed step timed right before this reference, for the ratio
+        for _ in range(3):
+            t0 = time.perf_counter()
+            run_engagement(params)
+            adjacent_ms.append((time.perf_counter() - t0) * 1e3)
         t0 = time.perf_counter()
         ref = reference_engagement(params, method=method, duration_s=sim_s, **tolerances)
         ref_wall = time.perf_counter() - t0
@@ -175,8 +181,8 @@ def run(quick: bool) -> list[BenchResult]:
             ratio(
                 f"speed: {label} wall / fixed-step wall",
                 ref_wall * 1e3,
-                ours_wall.value,
-                "> 1: the fixed step is faster by this factor",
+                statistics.median(adjacent_ms),
+                "> 1: the fixed step is faster by this factor (fixed step timed just before)",
             )
         )
         if ref_kpi is not tight_kpi:

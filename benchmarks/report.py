@@ -139,6 +139,17 @@ def ratio(label: str, numerator: float | None, denominator: float | None, meanin
     return Ratio(label, numerator / denominator, meaning)
 
 
+def paired_ratio(
+    label: str, numerators: Sequence[float], denominators: Sequence[float], meaning: str
+) -> Ratio:
+    """Median of ``numerators[i] / denominators[i]``: each pair was measured back to back, so a
+    burst of load on a shared machine hits both sides of a pair instead of one side only."""
+    pairs = [n / d for n, d in zip(numerators, denominators, strict=True) if d]
+    if not pairs:
+        return Ratio(label, None, meaning)
+    return Ratio(label, float(statistics.median(pairs)), meaning + "; median of paired repeats")
+
+
 # --------------------------------------------------------------------------- machine
 def machine() -> dict[str, Any]:
     """Cores, CPU model, Python and library versions of this run."""

@@ -17,7 +17,7 @@ import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 
-from benchmarks.report import BenchResult, format_result, ratio, repeated, single
+from benchmarks.report import BenchResult, format_result, paired_ratio, repeated, single
 
 
 def _burn(iterations: int) -> int:
@@ -108,16 +108,16 @@ def run(quick: bool) -> list[BenchResult]:
             ),
         ],
         ratios=[
-            ratio(
+            paired_ratio(
                 "speed-up, 2 warm workers / 1",
-                two_warm.value,
-                one.value,
+                warm_rates,
+                serial_rates,
                 f"ideal {min(2, os.cpu_count() or 1)} on this machine",
             ),
-            ratio(
+            paired_ratio(
                 "speed-up, 2 fresh workers / 1",
-                two_cold.value,
-                one.value,
+                cold_rates,
+                serial_rates,
                 "< 1 means the sweep is too short to pay for the pool",
             ),
         ],
