@@ -18,7 +18,7 @@ def main() -> int:
     parser.add_argument("--min-percent", type=float, default=2.0)
     args = parser.parse_args()
     try:
-        from pyinstrument import Profiler
+        from pyinstrument import Profiler  # type: ignore[import-not-found, unused-ignore]
     except ImportError:
         print("pyinstrument is not installed: .venv/bin/pip install pyinstrument", file=sys.stderr)
         return 2
