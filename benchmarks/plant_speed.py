@@ -38,20 +38,26 @@ KPI_FIELDS = (
 REFERENCE_RUNS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("LSODA tight", "LSODA", {"rtol": 1e-6, "atol": 1e-9, "max_step_s": 1e-5}),
     ("Radau tight", "Radau", {"rtol": 1e-6, "atol": 1e-9, "max_step_s": 1e-5}),
-    ("LSODA loose", "LSODA", {"rtol": 1e-3, "atol": 1e-6, "max_step_s": 2e-5}),
 )
-"""(label, method, tolerances): the first is the accuracy reference; the loose run is tuned to
-about the fixed step's own deviation from it (so its speed ratio is the like-for-like one)."""
+"""(label, method, tolerances) of the tight references; the first is the accuracy reference."""
+
+LOOSE_LADDER: tuple[tuple[str, str, dict[str, Any]], ...] = (
+    ("LSODA loose, max_step 2e-5", "LSODA", {"rtol": 1e-3, "atol": 1e-6, "max_step_s": 2e-5}),
+    ("LSODA loose, max_step 5e-5", "LSODA", {"rtol": 1e-3, "atol": 1e-6, "max_step_s": 5e-5}),
+    ("LSODA loose, max_step 1e-4", "LSODA", {"rtol": 1e-3, "atol": 1e-6, "max_step_s": 1e-4}),
+)
+"""Looser references, most accurate first: the fastest one at least as accurate as the fixed
+step (worst KPI deviation from LSODA tight) gives the like-for-like speed ratio."""
 
 
-def _worst_deviation(kpi: dict[str, float | bool], reference: dict[str, float | bool]) -> str:
-    """Largest relative KPI difference (over :data:`KPI_FIELDS`) as text, e.g. ``0.19 %``."""
+def _worst_deviation(kpi: dict[str, float | bool], reference: dict[str, float | bool]) -> float:
+    """Largest relative KPI difference over :data:`KPI_FIELDS` (0.01 = 1 %)."""
     worst = 0.0
     for key, _label, _unit in KPI_FIELDS:
         relative = _relative(float(kpi[key]), float(reference[key]))
         if relative is not None:
             worst = max(worst, abs(relative))
-    return f"{worst * 100:.2f} %"
+    return worst
 
 
 def first_call_seconds(fresh_cache: bool) -> float:
@@ -67,8 +73,11 @@ def first_call_seconds(fresh_cache: bool) -> float:
         if fresh_cache:
             env["NUMBA_CACHE_DIR"] = cache_dir
         out = subprocess.run(
-            [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=False
         )
+    if out.returncode != 0:
+        last = (out.stderr.strip().splitlines() or ["no output"])[-1]
+        raise RuntimeError(f"plant first call failed in a fresh process: {last}")
     return float(out.stdout.strip().splitlines()[-1])
 
 
@@ -152,71 +161,104 @@ def run(quick: bool) -> list[BenchResult]:
     ]
     ratios = []
     notes = []
-    tight_kpi: dict[str, float | bool] | None = None
     ours_kpi = res.metrics.as_dict()
-    runs = REFERENCE_RUNS[:1] if quick else REFERENCE_RUNS
-    for label, method, tolerances in runs:
-        adjacent_ms = []  # the fixed step timed right before this reference, for the ratio
+
+    def timed_reference(
+        label: str, method: str, tolerances: dict[str, Any]
+    ) -> tuple[float, float, dict[str, float | bool], Any]:
+        """(reference ms, fixed-step ms timed just before it, reference KPIs, the run)."""
+        adjacent_ms = []
         for _ in range(3):
             t0 = time.perf_counter()
             run_engagement(params)
             adjacent_ms.append((time.perf_counter() - t0) * 1e3)
         t0 = time.perf_counter()
         ref = reference_engagement(params, method=method, duration_s=sim_s, **tolerances)
-        ref_wall = time.perf_counter() - t0
-        ref_kpi = ref.metrics.as_dict()
-        if tight_kpi is None:
-            tight_kpi = ref_kpi  # the first run is the accuracy reference for the others
+        ref_ms = (time.perf_counter() - t0) * 1e3
+        return ref_ms, statistics.median(adjacent_ms), ref.metrics.as_dict(), ref
+
+    tight_label = REFERENCE_RUNS[0][0]
+    tight_kpi: dict[str, float | bool] = {}
+    for label, method, tolerances in REFERENCE_RUNS[:1] if quick else REFERENCE_RUNS:
+        ref_ms, ours_ms, ref_kpi, ref = timed_reference(label, method, tolerances)
+        if not tight_kpi:
+            tight_kpi = ref_kpi
         figures.append(
             single(
                 f"reference solve_ivp {label}",
                 "reference",
-                ref_wall * 1e3,
+                ref_ms,
                 "ms",
                 note=f"{ref.n_rhs_evaluations} f-evals, success={ref.success}, worst KPI "
-                f"deviation from {REFERENCE_RUNS[0][0]} {_worst_deviation(ref_kpi, tight_kpi)}",
+                f"deviation from {tight_label} {_worst_deviation(ref_kpi, tight_kpi) * 100:.2f} %",
             )
         )
         ratios.append(
             ratio(
                 f"speed: {label} wall / fixed-step wall",
-                ref_wall * 1e3,
-                statistics.median(adjacent_ms),
+                ref_ms,
+                ours_ms,
                 "> 1: the fixed step is faster by this factor (fixed step timed just before)",
             )
         )
-        if ref_kpi is not tight_kpi:
-            continue
-        for key, kpi_label, unit in KPI_FIELDS:
-            difference = float(ours_kpi[key]) - float(ref_kpi[key])
-            relative = _relative(float(ours_kpi[key]), float(ref_kpi[key]))
+    for key, kpi_label, unit in KPI_FIELDS:
+        difference = float(ours_kpi[key]) - float(tight_kpi[key])
+        relative = _relative(float(ours_kpi[key]), float(tight_kpi[key]))
+        figures.append(
+            single(
+                f"  KPI {kpi_label}: fixed - {tight_label}",
+                "reference",
+                difference if math.isfinite(difference) else None,
+                unit,
+                note=f"ours {float(ours_kpi[key]):.6g}, ref {float(tight_kpi[key]):.6g}"
+                + ("" if relative is None else f", {relative * 100:+.3f} %"),
+            )
+        )
+    ours_deviation = _worst_deviation(ours_kpi, tight_kpi)
+    notes.append(f"fixed step: worst KPI deviation from {tight_label} {ours_deviation * 100:.2f} %")
+    if not quick:
+        ladder = []
+        for label, method, tolerances in LOOSE_LADDER:
+            ref_ms, ours_ms, ref_kpi, ref = timed_reference(label, method, tolerances)
+            deviation = _worst_deviation(ref_kpi, tight_kpi)
+            ladder.append((label, ref_ms, ours_ms, deviation))
             figures.append(
                 single(
-                    f"  KPI {kpi_label}: fixed - {label}",
+                    f"reference solve_ivp {label}",
                     "reference",
-                    difference if math.isfinite(difference) else None,
-                    unit,
-                    note=f"ours {float(ours_kpi[key]):.6g}, ref {float(ref_kpi[key]):.6g}"
-                    + ("" if relative is None else f", {relative * 100:+.3f} %"),
+                    ref_ms,
+                    "ms",
+                    note=f"{ref.n_rhs_evaluations} f-evals, success={ref.success}, worst KPI "
+                    f"deviation from {tight_label} {deviation * 100:.2f} %",
                 )
             )
-    if tight_kpi is not None:
-        notes.append(
-            f"fixed step: worst KPI deviation from {REFERENCE_RUNS[0][0]} "
-            f"{_worst_deviation(ours_kpi, tight_kpi)}; the loose LSODA run is the reference at "
-            "about the fixed step's accuracy"
+        good_enough = [rung for rung in ladder if rung[3] <= ours_deviation]
+        if good_enough:
+            label, ref_ms, ours_ms, deviation = min(good_enough, key=lambda rung: rung[1])
+            meaning = (
+                f"> 1: fixed step faster; {label} is the fastest reference at least as accurate "
+                f"({deviation * 100:.2f} % vs {ours_deviation * 100:.2f} %)"
+            )
+        else:
+            label, ref_ms, ours_ms, deviation = ladder[0]
+            meaning = (
+                f"a lower bound: even {label} ({deviation * 100:.2f} %) is less accurate than "
+                f"the fixed step ({ours_deviation * 100:.2f} %)"
+            )
+        ratios.append(
+            ratio("speed at matched accuracy: reference / fixed step", ref_ms, ours_ms, meaning)
         )
     if quick:
         notes.append(
-            "quick: the Radau and loose LSODA references and the empty-cache compile left out"
+            "quick: the Radau and looser LSODA references and the empty-cache compile left out"
         )
     result = BenchResult(
         name="plant",
         title="plant: one engagement (spring synchronizer, 30 rpm, 150 N) at the default "
         f"fidelity ({params.sim.integrator}, {params.sim.step_s:g} s)",
         baseline="scipy solve_ivp of the same f(t, x, u, p): LSODA and Radau tight (rtol 1e-6, "
-        "atol 1e-9, max_step 1e-5 s), and LSODA loose (rtol 1e-3, atol 1e-6, max_step 2e-5 s) "
-        "at about the fixed step's accuracy",
+        "atol 1e-9, max_step 1e-5 s), and the fastest looser LSODA (rtol 1e-3, atol 1e-6, "
+        "max_step 2e-5..1e-4 s) at least as accurate as the fixed step",
         method="wall time of run_engagement (recording on, as offline) repeated; "
         "the reference solved once over the same simulated time",
         figures=figures,
