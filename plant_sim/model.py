@@ -150,6 +150,7 @@ _P_NAMES = [
     "tau_inv",
     "kp",
     "ki",
+    "pre",
 ]
 P = {name: i for i, name in enumerate(_P_NAMES)}
 NP = len(_P_NAMES)
@@ -233,6 +234,7 @@ NP = len(_P_NAMES)
     P_TAUINV,
     P_KP,
     P_KI,
+    P_PRE,
 ) = range(NP)
 
 
@@ -327,6 +329,7 @@ def pack_params(params: PlantParams) -> np.ndarray:
         "tau_inv": inv.time_constant_s,
         "kp": inv.speed_kp_nm_s_rad,
         "ki": inv.speed_ki_nm_rad,
+        "pre": sp.preload_torque_nm,
     }
     p = np.empty(NP)
     for name, i in P.items():
@@ -516,6 +519,17 @@ def derivs(x, u, p, syn, dx, diag):
                 psid = x[W_R2] - w_d2
             t_sp = p[P_KSP] * psi + p[P_CSP] * psid
             epot += 0.5 * p[P_KSP] * psi * psi
+            t_pre = p[P_PRE]
+            if t_pre > 0.0:
+                # preloaded spring sets: the ring rests on its stops (stiffness k_lim) until the
+                # torque exceeds the preload, then the spring moves with preload + k_sp * psi
+                psi_s = t_pre / p[P_KLIM]
+                if abs(psi) < psi_s:
+                    t_sp += p[P_KLIM] * psi
+                    epot += 0.5 * p[P_KLIM] * psi * psi
+                else:
+                    t_sp += t_pre if psi > 0.0 else -t_pre
+                    epot += t_pre * (abs(psi) - 0.5 * psi_s)
             over = abs(psi) - p[P_LIM]
             if over > 0.0:
                 sg = 1.0 if psi > 0.0 else -1.0

@@ -157,6 +157,13 @@ class SpringSyncParams:
         "rest offset of the dog slots behind the guide-ring gaps, fraction of a half pitch; "
         "1.0: ring teeth sit in front of the dog slots (the ring blocks until the spring is wound)",
     )
+    preload_torque_nm: float = _p(
+        0.0,
+        "N*m",
+        "nonneg",
+        "installed preload of the spring sets: the ring stays on its rest stops until the "
+        "torque exceeds it (0: no preload)",
+    )
     limiter_angle_rad: float = _p(
         0.2163, "rad", "pos", "ring-to-dog rotation limit: half pitch (11.25 deg) + 1.15 deg"
     )
