@@ -17,6 +17,8 @@ Fixtures for later tests:
   marker frame (extended ID 0x1FFFFFFF, outside the DBC) and waits until candump has logged it,
   so every frame sent before ``stop()`` is in the log; the marker's line is removed.
 * ``socketcan_bus`` -> can.BusABC: a python-can SocketCAN bus on the interface.
+* ``module_candump_capture`` -> the same factory as ``candump_capture``, for module-scoped
+  fixtures (one long run shared by several tests); captures end at the module's teardown.
 """
 
 from __future__ import annotations
@@ -199,35 +201,64 @@ class CandumpCapture:
             sock.send(frame)
 
 
-@pytest.fixture
-def candump_capture(vcan_channel: str, tmp_path: Path) -> Iterator[Callable[..., CandumpCapture]]:
-    """Factory: ``start(channel=None)`` begins a real candump capture and waits until it is live."""
-    captures: list[CandumpCapture] = []
-
-    def start(channel: str | None = None) -> CandumpCapture:
-        # Another interface (vcan1, the private actuator bus in the VM) is checked like vcan0.
-        channel = require_channel(channel) if channel else vcan_channel
-        path = tmp_path / f"candump-{channel}-{len(captures)}.log"
-        receivers_before = receiver_count(channel)
-        with path.open("wb") as log_file, path.with_suffix(".err").open("wb") as err_file:
-            process = subprocess.Popen(
-                ["candump", "-L", channel],
-                stdout=log_file,
-                stderr=err_file,
-                stdin=subprocess.DEVNULL,
-            )
-        capture = CandumpCapture(channel=channel, path=path, process=process)
-        captures.append(capture)
+def start_candump(channel: str, path: Path) -> CandumpCapture:
+    """Start ``candump -L channel > path`` and return once it is capturing."""
+    receivers_before = receiver_count(channel)
+    with path.open("wb") as log_file, path.with_suffix(".err").open("wb") as err_file:
+        process = subprocess.Popen(
+            ["candump", "-L", channel],
+            stdout=log_file,
+            stderr=err_file,
+            stdin=subprocess.DEVNULL,
+        )
+    capture = CandumpCapture(channel=channel, path=path, process=process)
+    try:
         capture.wait_until_capturing(receivers_before)
-        return capture
+    except Exception:
+        process.kill()
+        process.wait(timeout=PROCESS_TIMEOUT_S)
+        raise
+    return capture
 
-    yield start
+
+def _end_captures(captures: list[CandumpCapture]) -> None:
     for capture in captures:
         with contextlib.suppress(Exception):
             capture.stop()
         if capture.process.poll() is None:
             capture.process.kill()
             capture.process.wait(timeout=PROCESS_TIMEOUT_S)
+
+
+def _capture_factory(
+    default_channel: str, folder: Path, captures: list[CandumpCapture]
+) -> Callable[..., CandumpCapture]:
+    def start(channel: str | None = None) -> CandumpCapture:
+        # Another interface (vcan1, the private actuator bus in the VM) is checked like vcan0.
+        channel = require_channel(channel) if channel else default_channel
+        capture = start_candump(channel, folder / f"candump-{channel}-{len(captures)}.log")
+        captures.append(capture)
+        return capture
+
+    return start
+
+
+@pytest.fixture
+def candump_capture(vcan_channel: str, tmp_path: Path) -> Iterator[Callable[..., CandumpCapture]]:
+    """Factory: ``start(channel=None)`` begins a real candump capture and waits until it is live."""
+    captures: list[CandumpCapture] = []
+    yield _capture_factory(vcan_channel, tmp_path, captures)
+    _end_captures(captures)
+
+
+@pytest.fixture(scope="module")
+def module_candump_capture(
+    vcan_channel: str, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[Callable[..., CandumpCapture]]:
+    """``candump_capture`` for module-scoped fixtures; captures end at the module's teardown."""
+    captures: list[CandumpCapture] = []
+    yield _capture_factory(vcan_channel, tmp_path_factory.mktemp("candump"), captures)
+    _end_captures(captures)
 
 
 @pytest.fixture
