@@ -96,9 +96,8 @@ def test_variant_engaging_time_and_jerk_rise_with_inertia(variant: PlantParams) 
 
 
 def test_variant_conserves_energy_without_damping_and_friction(variant: PlantParams) -> None:
-    """At 30 rpm / 150 N: 0.008 J of 8e4 J. (At 60 rpm / 250 N the undamped ring slams the
-    stops hard enough that 10 us under-resolves them: 110 J, 34 J at 5 us, 2.4 J at 2.5 us;
-    with the shipped damping this does not occur.)"""
+    """At 30 rpm / 150 N: 0.008 J of 8e4 J. (At 60 rpm / 250 N the undamped ring rattles
+    chaotically against its stops; single hard impacts give 0.14 J at 10 us, 50 J at 5 us.)"""
     from tests.plant_sim.test_physics import LOSSLESS, _lossless_engagement
 
     p = with_overrides(variant, LOSSLESS)
