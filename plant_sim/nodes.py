@@ -122,9 +122,14 @@ class PlantNodes:
         for frame in frames:
             self.rx.process(frame, now_s)
 
-    def tick(self, now_s: float) -> list[can.Message]:
-        """Decode commands, advance the plant to ``now_s`` and return the frames due."""
-        dt_s = 0.0 if self._last_time_s is None else now_s - self._last_time_s
+    def tick(self, now_s: float, dt_s: float | None = None) -> list[can.Message]:
+        """Decode commands, advance the plant to ``now_s`` and return the frames due.
+
+        ``dt_s``: the time to advance; by default ``now_s`` minus the previous ``now_s``
+        (lockstep passes the exact tick so float round-off never changes the integration).
+        """
+        if dt_s is None:
+            dt_s = 0.0 if self._last_time_s is None else now_s - self._last_time_s
         self._last_time_s = now_s
         self.rx.update(now_s)
         inputs = self._commands()

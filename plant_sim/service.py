@@ -290,12 +290,12 @@ class PlantService:
         if self.port is not None:
             self.port.announce()
 
-    def _tick(self, frames: list[can.Message], now_s: float) -> None:
+    def _tick(self, frames: list[can.Message], now_s: float, dt_s: float | None = None) -> None:
         if self.log is not None:
             for frame in frames:
                 self._log(frame, now_s)
         self.nodes.receive(frames, now_s)
-        out = self.nodes.tick(now_s)
+        out = self.nodes.tick(now_s, dt_s)
         if self.port is not None:
             for frame in out:
                 frame.timestamp = now_s
@@ -313,7 +313,7 @@ class PlantService:
         assert self.port is not None, "lockstep_tick needs time_mode = lockstep"
         k = self._tick_index
         frames = self.port.begin_tick(k)
-        self._tick(frames, k * TICK_S)
+        self._tick(frames, k * TICK_S, 0.0 if k == 0 else TICK_S)
         self.port.end_tick(k)
         self._tick_index += 1
 

@@ -101,13 +101,19 @@ class TcuNode:
                 continue
             self.rx.process(frame, now_s)
 
-    def tick(self, now_s: float) -> list[can.Message]:
-        """Run one control cycle at ``now_s`` (s); returns the frames due for sending."""
-        dt_s = (
-            self.config.scheduler.base_period_s
-            if self._last_time_s is None
-            else now_s - self._last_time_s
-        )
+    def tick(self, now_s: float, dt_s: float | None = None) -> list[can.Message]:
+        """Run one control cycle at ``now_s`` (s); returns the frames due for sending.
+
+        ``dt_s``: time since the previous cycle; by default ``now_s`` minus the previous
+        ``now_s``. Callers with an exact tick (the scheduler's integer-ns deadlines) pass it,
+        so that float round-off in ``now_s`` never shifts a ramp's end by a tick.
+        """
+        if dt_s is None:
+            dt_s = (
+                self.config.scheduler.base_period_s
+                if self._last_time_s is None
+                else now_s - self._last_time_s
+            )
         self._last_time_s = now_s
         self.rx.update(now_s)
         inputs = self._inputs(now_s)

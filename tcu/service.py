@@ -207,6 +207,7 @@ class TcuService:
         self.lost_peers: list[str] = []
         self._pending: list[can.Message] = []
         self._anchor_ns: int | None = None
+        self._last_deadline_ns: int | None = None
         self._tick_index = 0
         self._stopped = False
         self.scheduler.add_task("control", self.base_period_s, self._control_task)
@@ -235,6 +236,12 @@ class TcuService:
         if self._anchor_ns is None:
             self._anchor_ns = deadline_ns
         now_s = (deadline_ns - self._anchor_ns) / NS_PER_S
+        dt_s = (
+            self.base_period_s
+            if self._last_deadline_ns is None
+            else (deadline_ns - self._last_deadline_ns) / NS_PER_S
+        )
+        self._last_deadline_ns = deadline_ns
         if self.port is None:
             frames: list[can.Message] = []
             for bus in distinct_buses(self.buses):
@@ -245,7 +252,7 @@ class TcuService:
             for frame in frames:
                 self._log(frame, now_s)
         self.node.receive(frames, now_s)
-        out = self.node.tick(now_s)
+        out = self.node.tick(now_s, dt_s)
         for frame in out:
             frame.timestamp = now_s if self.port is not None else frame.timestamp
         self.router.send(out)
