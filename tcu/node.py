@@ -83,6 +83,8 @@ class TcuNode:
         self.last_outputs: TcuOutputs | None = None
         self.last_inputs: TcuInputs | None = None
         self.commands_started_s: float | None = None
+        self._health_cycle_s = codec.message("TCU_Health").cycle_time_s or 0.1
+        self._next_health_s = -float("inf")
 
     # ----------------------------------------------------------------- the cycle
     def receive(self, frames: Iterable[can.Message], now_s: float) -> None:
@@ -127,7 +129,7 @@ class TcuNode:
         if self.command_tx is not None:
             self._set_command_values(outputs)
             frames.extend(self.command_tx.due(now_s))
-        self._set_status_values(outputs)
+        self._set_status_values(outputs, now_s)
         frames.extend(self.status_tx.due(now_s))
         self.frames_sent += len(frames)
         return frames
@@ -219,7 +221,7 @@ class TcuNode:
             },
         )
 
-    def _set_status_values(self, outputs: TcuOutputs) -> None:
+    def _set_status_values(self, outputs: TcuOutputs, now_s: float) -> None:
         self.status_tx.set_values(
             "TCU_Status",
             {
@@ -230,6 +232,9 @@ class TcuNode:
                 "ShiftCount": outputs.shift_count & 0xFFFF,
             },
         )
+        if now_s + 1e-9 < self._next_health_s:
+            return  # TCU_Health goes out every 100 ms: no need to count faults every tick
+        self._next_health_s = now_s + self._health_cycle_s
         health = self._health()
         self.status_tx.set_values(
             "TCU_Health",
