@@ -151,6 +151,7 @@ _P_NAMES = [
     "kp",
     "ki",
     "pre",
+    "beta_d",
 ]
 P = {name: i for i, name in enumerate(_P_NAMES)}
 NP = len(_P_NAMES)
@@ -235,6 +236,7 @@ NP = len(_P_NAMES)
     P_KP,
     P_KI,
     P_PRE,
+    P_BETAD,
 ) = range(NP)
 
 
@@ -330,6 +332,7 @@ def pack_params(params: PlantParams) -> np.ndarray:
         "kp": inv.speed_kp_nm_s_rad,
         "ki": inv.speed_ki_nm_rad,
         "pre": sp.preload_torque_nm,
+        "beta_d": sl.dog_chamfer_half_angle_rad,
     }
     p = np.empty(NP)
     for name, i in P.items():
@@ -607,7 +610,7 @@ def derivs(x, u, p, syn, dx, diag):
         p[P_CSD],
         n_exp,
         p[P_DRAMP],
-        p[P_BETA],
+        p[P_BETAD],
         p[P_HCHD],
         p[P_MUD],
         p[P_MUFL],

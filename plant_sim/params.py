@@ -116,6 +116,9 @@ class SleeveParams:
         "combined roof-chamfer depth, sleeve on guide/blocking ring; flat tooth tops beyond "
         "an overlap of depth*tan(beta)",
     )
+    dog_chamfer_half_angle_rad: float = _p(
+        0.7854, "rad", "pos", "beta' of the dog-gear roofs, from the axis (default as the ring's)"
+    )
     dog_chamfer_depth_m: float = _p(
         4.4e-3, "m", "pos", "combined roof-chamfer depth, sleeve on dog teeth"
     )
@@ -328,6 +331,8 @@ def validate(params: PlantParams) -> None:
         )
     if params.sleeve.chamfer_half_angle_rad >= math.pi / 2:
         raise ParameterError("sleeve.chamfer_half_angle_rad must be < pi/2")
+    if params.sleeve.dog_chamfer_half_angle_rad >= math.pi / 2:
+        raise ParameterError("sleeve.dog_chamfer_half_angle_rad must be < pi/2")
     if params.cone.cone_half_angle_rad >= math.pi / 2:
         raise ParameterError("cone.cone_half_angle_rad must be < pi/2")
     if params.powertrain.gear1_ratio <= params.powertrain.gear2_ratio:
