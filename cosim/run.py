@@ -10,11 +10,14 @@ from __future__ import annotations
 import dataclasses
 import threading
 import uuid
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from can_io.bus import BusConfig, BusesConfig
 from can_io.codec import Codec
+from can_io.faulty_bus import FrameFault
+from plant_sim.faults import PlantFaultInjector
 from plant_sim.nodes import ShiftEvent
 from plant_sim.params import PlantParams, load_params
 from plant_sim.service import PlantService, PlantServiceConfig, Scenario, ShiftResult
@@ -92,8 +95,18 @@ def run_cosim(
     log_path: Path | None = None,
     plant_log_path: Path | None = None,
     channel: str | None = None,
+    plant_frame_faults: Sequence[FrameFault] = (),
+    tcu_frame_faults: Sequence[FrameFault] = (),
+    plant_faults: PlantFaultInjector | None = None,
+    record_path: Path | None = None,
+    on_tick: Callable[[TcuService, PlantService], None] | None = None,
 ) -> CosimResult:
-    """Run ``scenario``; both services on one ``virtual`` channel of their own."""
+    """Run ``scenario``; both services on one ``virtual`` channel of their own.
+
+    Fault injection (see docs/faults.md): ``plant_frame_faults`` / ``tcu_frame_faults`` alter
+    what the plant / the TCU sends, ``plant_faults`` the plant itself; ``record_path`` is the
+    TCU's shift record file; ``on_tick`` is called after every lockstep tick of both.
+    """
     codec = Codec()
     buses = BusesConfig.shared(
         BusConfig(interface="virtual", channel=channel or f"cosim-{uuid.uuid4().hex[:12]}")
@@ -119,9 +132,13 @@ def run_cosim(
             shifts=scenario.shifts,
         ),
     )
-    plant = PlantService(plant_config, codec=codec)
+    plant = PlantService(
+        plant_config, codec=codec, frame_faults=plant_frame_faults, plant_faults=plant_faults
+    )
     try:
-        tcu = TcuService(tcu_config, codec=codec)
+        tcu = TcuService(
+            tcu_config, codec=codec, frame_faults=tcu_frame_faults, record_path=record_path
+        )
     except Exception:
         plant.close()
         raise
@@ -133,6 +150,8 @@ def run_cosim(
             for _ in range(ticks):
                 tcu.lockstep_tick()
                 plant.lockstep_tick()
+                if on_tick is not None:
+                    on_tick(tcu, plant)
         else:
             _run_free(tcu, plant, scenario.duration_s)
     finally:

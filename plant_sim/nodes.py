@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import can
 import numpy as np
@@ -25,6 +26,9 @@ from can_io.rx import DEFAULT_TIMEOUT_CYCLES, RxSupervisor
 from can_io.tx import CyclicTx
 from plant_sim.metrics import ShiftTrace
 from plant_sim.plant import MotorMode, Plant, PlantInputs, PlantOutputs
+
+if TYPE_CHECKING:
+    from plant_sim.faults import PlantFaultInjector
 
 PLAYABLE_NODES: tuple[str, ...] = ("SAC", "INV", "TSM", "VCU")
 COMMAND_MESSAGES = ("TCU_ShiftCmd", "TCU_MotorCmd")
@@ -111,6 +115,8 @@ class PlantNodes:
         self.actuator_state = ACTUATOR_INIT
         self.inverter_state = INVERTER_INIT
         self.safe_stop_events = 0
+        self.faults: PlantFaultInjector | None = None
+        """Optional fault injection (:mod:`plant_sim.faults`); None: a healthy plant."""
 
     def rx_timeout_s(self, message_name: str) -> float:
         """RX timeout the supervision applies to ``message_name`` (s)."""
@@ -133,6 +139,8 @@ class PlantNodes:
         self._last_time_s = now_s
         self.rx.update(now_s)
         inputs = self._commands()
+        if self.faults is not None:
+            inputs = self.faults.adjust_inputs(inputs, now_s, self.plant)
         self.last_inputs = inputs
         if dt_s > 0.0:
             outputs = self.plant.step(inputs, dt_s)
@@ -142,7 +150,8 @@ class PlantNodes:
         self.last_outputs = outputs
         if self.recorder is not None:
             self.recorder.append(outputs)
-        self._set_values(outputs, now_s)
+        reported = outputs if self.faults is None else self.faults.reported(outputs, now_s)
+        self._set_values(reported, now_s)
         return self.tx.due(now_s)
 
     def tcu_status(self) -> dict[str, float | int] | None:

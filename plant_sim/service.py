@@ -28,7 +28,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -44,10 +44,12 @@ from can_io.bus import (
     shutdown_buses,
 )
 from can_io.codec import Codec
+from can_io.faulty_bus import FaultyBus, FrameFault, wrap_buses
 from can_io.lockstep import LockstepConfig, LockstepPort
 from can_io.service_support import override_buses, read_toml, stamped, stop_on_signals
 from can_io.trafficlog import TrafficLog
 from plant_sim.driver import metric_config
+from plant_sim.faults import PlantFaultInjector
 from plant_sim.metrics import ShiftMetrics, compute_metrics
 from plant_sim.nodes import PLAYABLE_NODES, DriveScenario, PlantNodes, ShiftEvent
 from plant_sim.params import ParameterError, PlantParams, load_params
@@ -252,7 +254,14 @@ class ShiftResult:
 class PlantService:
     """The plant nodes on their buses. Fails loudly at construction; never raises in the loop."""
 
-    def __init__(self, config: PlantServiceConfig, *, codec: Codec | None = None) -> None:
+    def __init__(
+        self,
+        config: PlantServiceConfig,
+        *,
+        codec: Codec | None = None,
+        frame_faults: Sequence[FrameFault] = (),
+        plant_faults: PlantFaultInjector | None = None,
+    ) -> None:
         self.config = config
         self.codec = codec or Codec()
         scenario = config.scenario
@@ -264,7 +273,14 @@ class PlantService:
             motor_torque_nm=scenario.driver_torque_nm,
         )
         self.nodes = PlantNodes(self.codec, self.plant, scenario.drive(), nodes=config.nodes)
+        self.nodes.faults = plant_faults
         self.buses = open_buses(config.buses)
+        # fault injection (tests, bench scenarios): what the plant sends passes a FaultyBus
+        self.faulty_buses: list[FaultyBus] = (
+            wrap_buses(self.buses, frame_faults, self.codec, lambda: self.now_s)
+            if frame_faults
+            else []
+        )
         try:
             self.router = FrameRouter(self.codec, self.buses)
             self.log = (

@@ -17,7 +17,7 @@ the calibration sections of :class:`tcu.config.TcuConfig` (``[geometry]``, ``[st
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -33,12 +33,14 @@ from can_io.bus import (
     shutdown_buses,
 )
 from can_io.codec import Codec
+from can_io.faulty_bus import FaultyBus, FrameFault, wrap_buses
 from can_io.lockstep import LockstepConfig, LockstepPort
 from can_io.service_support import override_buses, read_toml, stamped, stop_on_signals
 from can_io.trafficlog import TrafficLog
 from tcu.clock import NS_PER_S, Clock, ManualClock, WallClock, apply_realtime
 from tcu.config import TcuConfig, TcuConfigError, config_from_mapping
 from tcu.node import NODE_NAME, HealthFigures, TcuNode
+from tcu.records import ShiftRecorder
 from tcu.scheduler import Scheduler
 from tcu.types import FaultCode, ShiftPhase
 
@@ -165,6 +167,8 @@ class TcuService:
         on_phase: Callable[[PhaseChange], None] | None = None,
         on_report: Callable[[TcuService], None] | None = None,
         report_period_s: float = 1.0,
+        frame_faults: Sequence[FrameFault] = (),
+        record_path: Path | None = None,
     ) -> None:
         self.config = config
         self.codec = codec or Codec()
@@ -183,6 +187,10 @@ class TcuService:
         )
         self.node = TcuNode(self.codec, calibration, health=self._health)
         self.buses = open_buses(config.buses)
+        # fault injection (tests, bench scenarios): what this TCU sends passes a FaultyBus
+        self.faulty_buses: list[FaultyBus] = (
+            wrap_buses(self.buses, frame_faults, self.codec, self.now_s) if frame_faults else []
+        )
         try:
             self.router = FrameRouter(self.codec, self.buses)
             self.log = (
@@ -193,6 +201,11 @@ class TcuService:
         except Exception:
             shutdown_buses(self.buses)
             raise
+        try:
+            self.records = ShiftRecorder(record_path) if record_path is not None else None
+        except OSError as exc:
+            shutdown_buses(self.buses)
+            raise ServiceConfigError(f"service.records: cannot open {record_path}: {exc}") from None
         self.port: LockstepPort | None = None
         if config.time_mode == "lockstep":
             self.port = LockstepPort(
@@ -204,6 +217,8 @@ class TcuService:
             )
         self.on_phase = on_phase
         self.phase_changes: list[PhaseChange] = []
+        self.fault_changes: list[tuple[float, FaultCode]] = []
+        """(time, code) each time the fault code shown in TCU_Status changes."""
         self.lost_peers: list[str] = []
         self._pending: list[can.Message] = []
         self._anchor_ns: int | None = None
@@ -261,13 +276,16 @@ class TcuService:
                 self._log(frame, now_s)
         phase = self.node.phase
         outputs = self.node.last_outputs
+        if self.records is not None and outputs is not None:
+            self.records.observe(now_s, outputs)
         fault = outputs.fault_code if outputs is not None else FaultCode.NONE
-        last = self.phase_changes[-1] if self.phase_changes else None
-        if last is None or last.phase is not phase or last.fault_code is not fault:
+        if not self.phase_changes or self.phase_changes[-1].phase is not phase:
             change = PhaseChange(now_s, phase, fault)
             self.phase_changes.append(change)
             if self.on_phase is not None:
                 self.on_phase(change)
+        if fault is not (self.fault_changes[-1][1] if self.fault_changes else FaultCode.NONE):
+            self.fault_changes.append((now_s, fault))
 
     def _log(self, frame: can.Message, now_s: float) -> None:
         assert self.log is not None
@@ -322,4 +340,6 @@ class TcuService:
             for frame in safe:
                 self._log(frame, now_s)
             self.log.close()
+        if self.records is not None:
+            self.records.close()
         shutdown_buses(self.buses)
