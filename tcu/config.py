@@ -185,7 +185,7 @@ class SpeedSyncConfig(_Section):
     The EM brings the speed difference dw = motor/i_target - output shaft (rad/s at the output
     shaft) not to zero but to a small residual ``residual_rad_s`` that the synchronizer removes
     (the paper engages "with a small speed difference", 30 rpm, eliminated by the torque
-    spring). The residual's sign is the shift's natural one: + towards gear 2 (upshift, the
+    spring; the default is 45 rpm, see the field). The residual's sign is the shift's natural one: + towards gear 2 (upshift, the
     dog gear turns faster than the sleeve), - towards gear 1, flipped when driving backwards.
     SPEED_SYNCED: dw between 0 and the target, widened by ``tolerance_rad_s``, for ``hold_s``
     (a normal shift comes from beyond the target, so about the residual is left; an abort to
@@ -197,7 +197,9 @@ class SpeedSyncConfig(_Section):
 
     SECTION: ClassVar[str] = "speed_sync"
     mode: str = _choice("torque", ("torque", "speed"))
-    residual_rad_s: float = _num(30.0 * RPM_TO_RAD_S, 0.0, 50.0, "rad/s")
+    # 45 rpm: the paper's 30 rpm plus margin: the shipped plant's spring synchronizer needs
+    # at least ~25 rpm when the sleeve reaches the guide ring and loses some on the way
+    residual_rad_s: float = _num(45.0 * RPM_TO_RAD_S, 0.0, 50.0, "rad/s")
     tolerance_rad_s: float = _num(5.0 * RPM_TO_RAD_S, 0.01, 20.0, "rad/s")
     hold_s: float = _num(0.01, 0.0, 1.0, "s")
     kp_nm_per_rad_s: float = _num(6.0, 0.0, 1e4, "N·m/(rad/s)")
@@ -282,7 +284,7 @@ class GuardConfig(_Section):
 
     SECTION: ClassVar[str] = "guard"
     # no force towards a not-yet-engaged gear while |dw| of that gear exceeds this
-    engage_speed_difference_max_rad_s: float = _num(45.0 * RPM_TO_RAD_S, 0.01, 200.0, "rad/s")
+    engage_speed_difference_max_rad_s: float = _num(60.0 * RPM_TO_RAD_S, 0.01, 200.0, "rad/s")
 
 
 @dataclass(frozen=True, slots=True)

@@ -42,7 +42,7 @@ def _nest(path: tuple[str, ...], value: object) -> dict:
 def test_defaults_without_a_file() -> None:
     config = load_config(None)
     assert config == TcuConfig()
-    assert config.speed_sync.residual_rad_s == pytest.approx(3.14159, rel=1e-4)
+    assert config.speed_sync.residual_rad_s == pytest.approx(4.71239, rel=1e-4)  # 45 rpm
     assert config.strategy.constant.force_n == 250.0
     assert config.strategy.pi_position.kp_n_per_mm == 120.0
     assert config.strategy.dual_pi.inner_kp_n_per_m_s == 2000.0
