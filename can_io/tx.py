@@ -134,6 +134,21 @@ class CyclicTx:
             frames.append(frame)
         return frames
 
+    def frame_now(self, message_name: str, values: Mapping[str, Any], now_s: float) -> can.Message:
+        """One frame of ``message_name`` now, outside its slots (e.g. a final safe-stop frame).
+
+        It carries ``values`` (signals not given take their initial values, not the values
+        set for the cyclic frames) and the next alive counter of the message's sequence, so a
+        receiver that supervises the counter accepts it. The slots are not moved.
+        """
+        state = self._state(message_name)
+        frame = self._codec.encode(
+            state.spec.name, values, counter=state.counter, timestamp_s=now_s
+        )
+        state.counter = (state.counter + 1) & 0x0F
+        state.frames_sent += 1
+        return frame
+
     def frames_sent(self, message_name: str) -> int:
         return self._state(message_name).frames_sent
 

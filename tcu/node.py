@@ -142,20 +142,20 @@ class TcuNode:
         """
         if self.command_tx is None:
             return []
+        # In the alive-counter sequence of the cyclic frames: with a counter of its own the
+        # receivers' counter check would drop the frame (unless the sequence was at 15).
         return [
-            self.codec.encode(
-                "TCU_ShiftCmd",
-                {"ShiftActuatorEnable": 0, "ShiftForceRequest_N": 0.0},
-                timestamp_s=now_s,
+            self.command_tx.frame_now(
+                "TCU_ShiftCmd", {"ShiftActuatorEnable": 0, "ShiftForceRequest_N": 0.0}, now_s
             ),
-            self.codec.encode(
+            self.command_tx.frame_now(
                 "TCU_MotorCmd",
                 {
                     "MotorModeRequest": int(MotorMode.OFF),
                     "MotorTorqueRequest_Nm": 0.0,
                     "MotorSpeedRequest_rad_s": 0.0,
                 },
-                timestamp_s=now_s,
+                now_s,
             ),
         ]
 
