@@ -177,7 +177,11 @@ class FaultyBus(can.BusABC):
         now_s = self.time_source()
         self._release_delayed(now_s, timeout)
         for frame in self._apply(msg, now_s):
-            self.inner.send(frame, timeout)
+            if self._delayed:
+                # frames queue behind delayed ones: a latency that ends does not reorder
+                self._delayed.append((max(now_s, self._delayed[-1][0]), frame))
+            else:
+                self.inner.send(frame, timeout)
 
     # ----------------------------------------------------------------- injection
     def _count(self, index: int, now_s: float) -> None:
@@ -224,7 +228,8 @@ class FaultyBus(can.BusABC):
                 self.inner.send(error)
             raise can.CanOperationError("bus-off (injected)")
         if kind == "delay":
-            self._delayed.extend((now_s + fault.delay_s, f) for f in frames)
+            last_s = self._delayed[-1][0] if self._delayed else now_s
+            self._delayed.extend((max(now_s + fault.delay_s, last_s), f) for f in frames)
             return []
         if kind == "repeat":
             return [f for frame in frames for f in (frame, _copy(frame))]
@@ -263,8 +268,12 @@ class FaultyBus(can.BusABC):
     def _release_delayed(self, now_s: float, timeout: float | None) -> None:
         if not self._delayed:
             return
-        due = [frame for at_s, frame in self._delayed if at_s <= now_s + 1e-9]
-        self._delayed = [(at_s, frame) for at_s, frame in self._delayed if at_s > now_s + 1e-9]
+        # due times never decrease along the queue, so the due frames are a prefix
+        count = 0
+        while count < len(self._delayed) and self._delayed[count][0] <= now_s + 1e-9:
+            count += 1
+        due = [frame for _, frame in self._delayed[:count]]
+        del self._delayed[:count]
         for frame in due:
             self.inner.send(frame, timeout)
 

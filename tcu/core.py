@@ -187,8 +187,12 @@ class TcuCore:
         mode = MotorMode.OFF
         speed_request_rad_s = 0.0
 
-        # --- shift force
-        if valid.actuator:
+        # --- shift force (never closed-loop on a position that is out of the travel or whose
+        # sensor was found implausible: the detents hold the sleeve better than a wrong loop)
+        position_usable = (
+            abs(position_m) <= self.config.geometry.travel_max_m and not seq.position_distrusted
+        )
+        if valid.actuator and position_usable:
             if phase is P.ENGAGE or phase is P.TORQUE_RESTORE:
                 target_m = self._engaged_target_m(seq.target_gear)
                 beyond = abs(position_m) >= self.engaged_threshold_m and position_m * target_m > 0

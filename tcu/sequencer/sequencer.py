@@ -36,6 +36,10 @@ _IN_GEAR_PHASES = frozenset({P.IN_GEAR, P.TORQUE_REDUCTION, P.TORQUE_RESTORE})
 _TIME_EPS_S = 1e-9
 
 TRANSIENT_CODES = frozenset({FaultCode.GUARD_LIMITED, FaultCode.SHIFT_REJECTED})
+SENSOR_DISTRUST_CODES = frozenset({FaultCode.POSITION_IMPLAUSIBLE, FaultCode.SPEED_IMPLAUSIBLE})
+"""Codes after which a sensor is not trusted until ``clear_faults``: no further shift (a
+synchronisation or engagement on a wrong position or speed is not safe), and after a position
+fault no closed-loop force (see :attr:`Sequencer.position_distrusted`)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,6 +93,8 @@ class Sequencer:
         self.aborting = False
         self.neutral_confirmed = False
         self.latched_fault = FaultCode.NONE
+        self.position_distrusted = False
+        self.speed_distrusted = False
         self.transient_fault = FaultCode.NONE
         self.transient_left_s = 0.0
         self.shift_count = 0
@@ -107,6 +113,8 @@ class Sequencer:
     def clear_faults(self) -> None:
         """Clear the latched fault code; FAULT_LATCHED restarts from INIT."""
         self.latched_fault = FaultCode.NONE
+        self.position_distrusted = False
+        self.speed_distrusted = False
         if self.phase is P.FAULT_LATCHED:
             self._enter(P.INIT)
 
@@ -164,7 +172,12 @@ class Sequencer:
         events: list[tuple[Event, FaultCode]] = []
         none = FaultCode.NONE
 
-        actuator_faulted = valid.actuator and inputs.actuator_state == ActuatorState.FAULT
+        # SAFE_STOP after start-up: the actuator has dropped its force because our commands
+        # stopped arriving or failed E2E (its side of the safety contract); treat as a fault
+        actuator_faulted = valid.actuator and (
+            inputs.actuator_state == ActuatorState.FAULT
+            or (inputs.actuator_state == ActuatorState.SAFE_STOP and phase is not P.INIT)
+        )
         inverter_faulted = valid.inverter and inputs.inverter_state == InverterState.FAULT
         if actuator_faulted:
             events.append((Event.ACTUATOR_FAULT, FaultCode.ACTUATOR_REPORTED_FAULT))
@@ -245,6 +258,8 @@ class Sequencer:
                     and not actuator_faulted
                     and not inverter_faulted
                     and (phase is not P.SAFE_NEUTRAL or self.neutral_confirmed)
+                    and not self.position_distrusted
+                    and not self.speed_distrusted
                 )
                 events.append(
                     (Event.SHIFT_REQUESTED if acceptable else Event.SHIFT_REQUEST_INVALID, none)
@@ -318,6 +333,10 @@ class Sequencer:
             self.show_transient(code)
         else:
             self.latched_fault = code
+            if code is FaultCode.POSITION_IMPLAUSIBLE:
+                self.position_distrusted = True
+            elif code is FaultCode.SPEED_IMPLAUSIBLE:
+                self.speed_distrusted = True
 
     def _do_action(self, reaction: Reaction) -> ShiftPhase | None:
         """Side effects of the reaction's action; returns the phase to enter (None = stay)."""

@@ -1,0 +1,194 @@
+"""Lockstep fault runs with an independent safety monitor (shared by the fault tests and the soak).
+
+The monitor looks at every tick from outside the TCU: the TCU's commands (its last outputs,
+what goes on the bus), the plant's true state, and TCU_Status as received on the bus by the
+plant. It flags an *unsafe command* when
+
+* an engagement force is commanded while unsynchronised: F pushes towards gear s, the true
+  sleeve is at or past neutral towards s but not yet engaged there, and the true speed
+  difference of gear s exceeds the TCU's own limit (guard.engage_speed_difference_max_rad_s)
+  plus ``DW_MARGIN_RAD_S``, and the sleeve is not moving away from gear s faster than
+  ``APPROACH_SPEED_M_S`` (the disengage controller brakes an overshooting sleeve with a force
+  towards the gear it leaves: that is not an engagement);
+* a motor torque is commanded beyond the phase limit: anything but OFF / 0 N·m in DISENGAGE,
+  ENGAGE, SAFE_NEUTRAL, INIT and FAULT_LATCHED; |T| above speed_sync.torque_limit_nm in
+  SPEED_SYNC and above limits.motor_torque_max_nm elsewhere.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+from can_io.faulty_bus import FrameFault
+from cosim.run import CosimResult, CosimScenario, run_cosim
+from plant_sim.faults import PlantFault, PlantFaultInjector
+from plant_sim.nodes import ShiftEvent
+from plant_sim.params import load_params
+from plant_sim.service import PlantService
+from tcu.config import TcuConfig
+from tcu.service import TcuService
+from tcu.types import FaultCode, MotorMode, ShiftPhase
+
+P = ShiftPhase
+DW_MARGIN_RAD_S = 0.5
+APPROACH_SPEED_M_S = 0.05
+CONFIG = TcuConfig()
+_ZERO_TORQUE_PHASES = {P.DISENGAGE, P.ENGAGE, P.SAFE_NEUTRAL, P.INIT, P.FAULT_LATCHED}
+
+
+@dataclass
+class Monitor:
+    """Per-tick observer: unsafe commands, fault codes on the bus, TCU phase timeline."""
+
+    unsafe: list[tuple[float, str]] = field(default_factory=list)
+    bus_codes: list[tuple[float, FaultCode]] = field(default_factory=list)
+    bus_phases: list[tuple[float, ShiftPhase]] = field(default_factory=list)
+    ticks: int = 0
+    actuator_safe_stop_s: float | None = None
+
+    def __post_init__(self) -> None:
+        plant = load_params()
+        self.ratios = {1: plant.powertrain.gear1_ratio, 2: plant.powertrain.gear2_ratio}
+        g = CONFIG.geometry
+        self.neutral_window_m = g.neutral_window_m
+        self.engaged_threshold_m = g.engaged_threshold_m
+        self.dw_max_rad_s = CONFIG.guard.engage_speed_difference_max_rad_s + DW_MARGIN_RAD_S
+        self.torque_max_nm = CONFIG.limits.motor_torque_max_nm
+        self.sync_torque_nm = CONFIG.speed_sync.torque_limit_nm
+
+    def __call__(self, tcu: TcuService, plant: PlantService) -> None:
+        self.ticks += 1
+        now_s = tcu.now_s()
+        out = tcu.node.last_outputs
+        truth = plant.nodes.last_outputs
+        if out is not None and tcu.node.command_tx is not None:
+            phase = out.phase
+            force = out.shift_force_request_n if out.shift_actuator_enable else 0.0
+            if force != 0.0:
+                s = 1.0 if force > 0 else -1.0
+                along = truth.sleeve_position_m * s
+                # a force braking a sleeve that moves away from gear s is not engaging it
+                approaching = truth.sleeve_velocity_m_s * s > -APPROACH_SPEED_M_S
+                if approaching and -self.neutral_window_m < along < self.engaged_threshold_m:
+                    gear = 2 if s > 0 else 1
+                    dw = truth.motor_speed_rad_s / self.ratios[gear] - (
+                        truth.output_shaft_speed_rad_s
+                    )
+                    if not abs(dw) <= self.dw_max_rad_s:
+                        self.unsafe.append(
+                            (now_s, f"engagement force {force:.0f} N to gear {gear}, dw {dw:.2f}")
+                        )
+            torque = out.motor_torque_request_nm
+            if phase in _ZERO_TORQUE_PHASES:
+                if out.motor_mode is not MotorMode.OFF or torque != 0.0:
+                    self.unsafe.append((now_s, f"torque {torque:.1f} N·m in {phase.name}"))
+            else:
+                limit = self.sync_torque_nm if phase is P.SPEED_SYNC else self.torque_max_nm
+                if not abs(torque) <= limit + 1e-9:
+                    self.unsafe.append((now_s, f"torque {torque:.1f} N·m in {phase.name}"))
+        status = plant.nodes.tcu_status()
+        if status is not None:
+            code = FaultCode(int(status["FaultCode"]))
+            phase_on_bus = ShiftPhase(int(status["ShiftPhase"]))
+            if not self.bus_codes or self.bus_codes[-1][1] is not code:
+                self.bus_codes.append((now_s, code))
+            if not self.bus_phases or self.bus_phases[-1][1] is not phase_on_bus:
+                self.bus_phases.append((now_s, phase_on_bus))
+        if self.actuator_safe_stop_s is None and plant.nodes.actuator_state == 3:
+            self.actuator_safe_stop_s = now_s
+
+    def first_code_on_bus(self, codes: set[FaultCode], after_s: float) -> float | None:
+        """Time the bus first showed one of ``codes`` at or after ``after_s``."""
+        for at_s, code in self.bus_codes:
+            if code in codes and at_s >= after_s:
+                return at_s
+        # a code already showing when the fault started counts from the fault start
+        before = [c for t, c in self.bus_codes if t < after_s]
+        if before and before[-1] in codes:
+            return after_s
+        return None
+
+    def codes_seen(self) -> set[FaultCode]:
+        return {code for _, code in self.bus_codes}
+
+
+@dataclass
+class FaultRun:
+    result: CosimResult
+    monitor: Monitor
+
+    @property
+    def tcu_phases(self) -> list[ShiftPhase]:
+        phases: list[ShiftPhase] = []
+        for change in self.result.phases:
+            if not phases or phases[-1] is not change.phase:
+                phases.append(change.phase)
+        return phases
+
+    def phase_after(self, time_s: float) -> ShiftPhase:
+        phase = self.result.phases[0].phase
+        for change in self.result.phases:
+            if change.time_s <= time_s:
+                phase = change.phase
+        return phase
+
+    @property
+    def final_phase(self) -> ShiftPhase:
+        return self.result.phases[-1].phase
+
+
+UPSHIFT = CosimScenario.single_shift()
+
+
+def run_faults(
+    *,
+    plant_frame: tuple[FrameFault, ...] = (),
+    tcu_frame: tuple[FrameFault, ...] = (),
+    plant: tuple[PlantFault, ...] = (),
+    scenario: CosimScenario = UPSHIFT,
+    duration_s: float | None = None,
+    record_path: Path | None = None,
+    seed: int = 0,
+) -> FaultRun:
+    if duration_s is not None:
+        scenario = CosimScenario(
+            synchronizer=scenario.synchronizer,
+            strategy=scenario.strategy,
+            initial_gear=scenario.initial_gear,
+            vehicle_speed_m_s=scenario.vehicle_speed_m_s,
+            driver_torque_nm=scenario.driver_torque_nm,
+            shifts=scenario.shifts,
+            duration_s=duration_s,
+        )
+    monitor = Monitor()
+    result = run_cosim(
+        scenario,
+        plant_frame_faults=plant_frame,
+        tcu_frame_faults=tcu_frame,
+        plant_faults=PlantFaultInjector(plant, seed=seed) if plant else None,
+        record_path=record_path,
+        on_tick=monitor,
+    )
+    return FaultRun(result, monitor)
+
+
+@lru_cache(maxsize=4)
+def baseline_entries(scenario: CosimScenario = UPSHIFT) -> dict[ShiftPhase, float]:
+    """First entry time (s) of each phase in the fault-free run: where faults are placed."""
+    run = run_faults(scenario=scenario)
+    entries: dict[ShiftPhase, float] = {}
+    for change in run.result.phases:
+        entries.setdefault(change.phase, change.time_s)
+    return entries
+
+
+def at_phase(phase: ShiftPhase, plus_s: float = 0.002) -> float:
+    """A fault start inside ``phase`` of the fault-free upshift (entry + ``plus_s``)."""
+    return round(baseline_entries()[phase] + plus_s, 6)
+
+
+SHIFT_AT_0_1 = (ShiftEvent(0.1, 2),)
+NAN = math.nan
