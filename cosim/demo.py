@@ -112,6 +112,9 @@ def result_document(result: CosimResult) -> dict[str, Any]:
             "shifts": [{"at_s": e.at_s, "gear": e.gear} for e in scenario.shifts],
         },
         "phases": [{"time_s": round(p.time_s, 6), "phase": p.phase.name} for p in result.phases],
+        "fault_codes": [
+            {"time_s": round(t, 6), "fault_code": code.name} for t, code in result.tcu.fault_changes
+        ],
         "phase_durations_s": {k: round(v, 6) for k, v in result.phase_durations_s().items()},
         "shifts": [
             {
@@ -154,10 +157,12 @@ def format_result(document: dict[str, Any]) -> str:
         f"shift demo: {scenario['synchronizer']} synchronizer, strategy "
         f"{scenario['strategy']}, {scenario['time_mode']}, {scenario['duration_s']:g} s",
         "",
-        "phases (TCU):",
+        "phases and fault codes (TCU):",
     ]
-    for phase in document["phases"]:
-        lines.append(f"  {phase['time_s'] * 1e3:9.1f} ms  {phase['phase']}")
+    events = [(p["time_s"], p["phase"]) for p in document["phases"]]
+    events += [(f["time_s"], f"  fault code {f['fault_code']}") for f in document["fault_codes"]]
+    for time_s, text in sorted(events, key=lambda event: event[0]):
+        lines.append(f"  {time_s * 1e3:9.1f} ms  {text}")
     lines += ["", "phase durations:"]
     for name, duration_s in document["phase_durations_s"].items():
         lines.append(f"  {name:<17} {duration_s * 1e3:8.1f} ms")
