@@ -9,7 +9,8 @@ so that run can never pass by skipping. ``TCU_VCAN_CHANNEL`` chooses another int
 Fixtures for later tests:
 
 * ``vcan_channel`` -> str: the interface name, checked usable.
-* ``candump_capture`` -> callable ``start(channel=None) -> CandumpCapture``: runs the real
+* ``candump_capture`` -> callable ``start(channel=None, receive_buffer_bytes=None) ->
+  CandumpCapture``: runs the real
   ``candump -L`` in the background into a temporary file; ``capture.stop()`` ends it cleanly
   and returns the log path (candump's own log format, for CanutilsLogReader, canplayer and
   ``cantools decode``). Every capture still running is stopped at teardown. ``start`` returns
@@ -201,12 +202,19 @@ class CandumpCapture:
             sock.send(frame)
 
 
-def start_candump(channel: str, path: Path) -> CandumpCapture:
-    """Start ``candump -L channel > path`` and return once it is capturing."""
+def start_candump(
+    channel: str, path: Path, receive_buffer_bytes: int | None = None
+) -> CandumpCapture:
+    """Start ``candump -L channel > path`` and return once it is capturing.
+
+    ``receive_buffer_bytes``: candump's socket receive buffer (``-r``); a large one keeps a
+    slow candump (the emulated guest) from dropping frames of a fast burst (a replay).
+    """
     receivers_before = receiver_count(channel)
+    buffer_args = [] if receive_buffer_bytes is None else ["-r", str(receive_buffer_bytes)]
     with path.open("wb") as log_file, path.with_suffix(".err").open("wb") as err_file:
         process = subprocess.Popen(
-            ["candump", "-L", channel],
+            ["candump", "-L", *buffer_args, channel],
             stdout=log_file,
             stderr=err_file,
             stdin=subprocess.DEVNULL,
@@ -233,10 +241,14 @@ def _end_captures(captures: list[CandumpCapture]) -> None:
 def _capture_factory(
     default_channel: str, folder: Path, captures: list[CandumpCapture]
 ) -> Callable[..., CandumpCapture]:
-    def start(channel: str | None = None) -> CandumpCapture:
+    def start(
+        channel: str | None = None, receive_buffer_bytes: int | None = None
+    ) -> CandumpCapture:
         # Another interface (vcan1, the private actuator bus in the VM) is checked like vcan0.
         channel = require_channel(channel) if channel else default_channel
-        capture = start_candump(channel, folder / f"candump-{channel}-{len(captures)}.log")
+        capture = start_candump(
+            channel, folder / f"candump-{channel}-{len(captures)}.log", receive_buffer_bytes
+        )
         captures.append(capture)
         return capture
 

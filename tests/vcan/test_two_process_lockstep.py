@@ -45,6 +45,10 @@ from vcan_runs import (
 from can_io.codec import Codec
 from cosim.run import CosimResult, CosimScenario, run_cosim
 
+# The module fixture's run (setup of the first test) needs minutes in the emulated guest, more
+# when the plant's compiled kernel is not cached for the guest's CPU yet.
+pytestmark = pytest.mark.timeout(900)
+
 DURATION_S = 0.8
 """Simulated time of the run: the shift requested at 0.1 s is back IN_GEAR by about 0.7 s."""
 TICK_S = 0.001
@@ -64,12 +68,15 @@ lockstep_peer_timeout_s = 120.0
 RUN_TIMEOUT_S = 420.0
 DECODE_TIMEOUT_S = 180.0
 REPLAY_TIMEOUT_S = 180.0
+REPLAY_RECEIVE_BUFFER_BYTES = 16 * 1024 * 1024
 
 BAD_CRC_FRAMES = 3
 """SAC_Status frames with a wrong CRC injected with cansend while the run goes."""
-INJECT_SPACING_S = 0.5
-"""Wall time between injections: several ticks, so the RX error level (+1 per bad frame, -1
-per good one) is back at 0 before the next and the message never turns invalid."""
+INJECT_SPACING_S = 0.05
+"""Wall time between injections, kept short so all of them land inside the run even where a
+lockstep tick takes well under a millisecond. Even back to back, the RX error level (+1 per
+bad frame, -1 per good one) rises to BAD_CRC_FRAMES at most, under the invalidity threshold
+of 5, so SAC_Status never turns invalid and the exchange stays the reference's."""
 BAD_SAC_VALUES = {
     "ActuatorState": 4,  # FAULT: taken, it would latch ACTUATOR_REPORTED_FAULT
     "SleevePosition_m": 0.025,  # 25 mm towards gear 2 while gear 1 is engaged
@@ -208,9 +215,10 @@ def test_capture_decodes_with_cantools_and_replays_with_canplayer(
         (f.frame_id, f.data) for f in run.decoded
     ]
 
-    replay = module_candump_capture("vcan1")
-    # -t: no timestamps (the original pace was the emulated guest's), -g 1: 1 ms per frame so
-    # the receiving candump keeps up.
+    # A receive buffer for the whole replay: a candump slowed by the emulated CPU dropped
+    # about a fifth of the frames with the default buffer.
+    replay = module_candump_capture("vcan1", receive_buffer_bytes=REPLAY_RECEIVE_BUFFER_BYTES)
+    # -t: no timestamps (the original pace was the emulated guest's), -g 1: 1 ms per frame.
     subprocess.run(
         ["canplayer", "-t", "-g", "1", "-I", str(run.capture_path), "vcan1=vcan0"],
         check=True,
