@@ -185,8 +185,9 @@ class SpeedSyncConfig(_Section):
     The EM brings the speed difference dw = motor/i_target - output shaft (rad/s at the output
     shaft) not to zero but to a small residual ``residual_rad_s`` that the synchronizer removes
     (the paper engages "with a small speed difference", 30 rpm, eliminated by the torque
-    spring; the default is 45 rpm, see the field). The residual's sign is the shift's natural one: + towards gear 2 (upshift, the
-    dog gear turns faster than the sleeve), - towards gear 1, flipped when driving backwards.
+    spring; the default is 45 rpm, see the field). The residual's sign is the shift's natural
+    one: + towards gear 2 (upshift, the dog gear turns faster than the sleeve), - towards gear
+    1, flipped when driving backwards.
     SPEED_SYNCED: dw between 0 and the target, widened by ``tolerance_rad_s``, for ``hold_s``
     (a normal shift comes from beyond the target, so about the residual is left; an abort to
     the old gear, already synchronous, engages at once).
