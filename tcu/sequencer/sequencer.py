@@ -36,6 +36,12 @@ _IN_GEAR_PHASES = frozenset({P.IN_GEAR, P.TORQUE_REDUCTION, P.TORQUE_RESTORE})
 _TIME_EPS_S = 1e-9
 
 TRANSIENT_CODES = frozenset({FaultCode.GUARD_LIMITED, FaultCode.SHIFT_REJECTED})
+OUTPUT_SPEED_STEP_MAX_RAD_S = 40.0
+"""Largest plausible change of the output-shaft speed between two TSM readings (5 ms). The
+vehicle itself changes it by < 3 rad/s in 5 ms (30 m/s² at the wheels), but the light
+sleeve/hub/output shaft rings by up to 14.5 rad/s per 5 ms when the sleeve leaves a gear
+(co-simulation, every strategy and synchronizer); 40 rad/s keeps a margin of 2.7 and still
+sees a speed signal lost above about 2.7 m/s."""
 SENSOR_DISTRUST_CODES = frozenset({FaultCode.POSITION_IMPLAUSIBLE, FaultCode.SPEED_IMPLAUSIBLE})
 """Codes after which a sensor is not trusted until ``clear_faults``: no further shift (a
 synchronisation or engagement on a wrong position or speed is not safe), and after a position
@@ -102,6 +108,8 @@ class Sequencer:
         self.sync_hold_s = 0.0
         self.engaged_hold_s = 0.0
         self.implausible_s = 0.0
+        self.speed_jumped = False
+        self._last_output_speed_rad_s: float | None = None
         self.last_events: list[Event] = []
         self._position_m = 0.0
 
@@ -115,6 +123,7 @@ class Sequencer:
         self.latched_fault = FaultCode.NONE
         self.position_distrusted = False
         self.speed_distrusted = False
+        self.speed_jumped = False
         if self.phase is P.FAULT_LATCHED:
             self._enter(P.INIT)
 
@@ -192,6 +201,7 @@ class Sequencer:
         if not valid.vehicle:
             events.append((Event.VEHICLE_INVALID, FaultCode.VEHICLE_RX_INVALID))
 
+        self._watch_output_speed(inputs, valid)
         implausible = self._implausibility(inputs, valid)
         if implausible is not none:
             self.implausible_s += dt_s
@@ -310,8 +320,23 @@ class Sequencer:
             return position_m <= -threshold
         return False
 
+    def _watch_output_speed(self, inputs: TcuInputs, valid: Validity) -> None:
+        """A step of the output-shaft speed between two readings larger than
+        :data:`OUTPUT_SPEED_STEP_MAX_RAD_S` is a sensor fault, in any phase: a lost speed
+        signal during a synchronisation would otherwise be synchronised to."""
+        if not valid.speed:
+            self._last_output_speed_rad_s = None
+            return
+        speed = inputs.output_shaft_speed_rad_s
+        last = self._last_output_speed_rad_s
+        if last is not None and abs(speed - last) > OUTPUT_SPEED_STEP_MAX_RAD_S:
+            self.speed_jumped = True  # held until clear_faults: the signal is not trusted
+        self._last_output_speed_rad_s = speed
+
     def _implausibility(self, inputs: TcuInputs, valid: Validity) -> FaultCode:
         phase = self.phase
+        if self.speed_jumped and phase is not P.FAULT_LATCHED:
+            return FaultCode.SPEED_IMPLAUSIBLE
         if phase is P.FAULT_LATCHED or not valid.actuator:
             return FaultCode.NONE
         g = self.config.geometry

@@ -4,8 +4,12 @@ The monitor looks at every tick from outside the TCU: the TCU's commands (its la
 what goes on the bus), the plant's true state, and TCU_Status as received on the bus by the
 plant. It flags an *unsafe command* when
 
-* an engagement force is commanded while unsynchronised: F pushes towards gear s, the true
-  sleeve is at or past neutral towards s but not yet engaged there, and the true speed
+* the guard's rule 2 is broken on the TCU's own inputs (force towards gear s with the
+  measured sleeve between -neutral window and engaged towards s, and the measured dw of s
+  unknown or beyond guard.engage_speed_difference_max_rad_s);
+* an engagement force is commanded while truly unsynchronised: F pushes towards gear s, the
+  true sleeve is at least ``CONTACT_ZONE_START_M`` towards s (or gets there within one tick
+  at its velocity) but not engaged, and the true speed
   difference of gear s exceeds the TCU's own limit (guard.engage_speed_difference_max_rad_s)
   plus ``DW_MARGIN_RAD_S``, and the sleeve is not moving away from gear s faster than
   ``APPROACH_SPEED_M_S`` (the disengage controller brakes an overshooting sleeve with a force
@@ -35,6 +39,11 @@ from tcu.types import FaultCode, MotorMode, ShiftPhase
 P = ShiftPhase
 DW_MARGIN_RAD_S = 0.5
 APPROACH_SPEED_M_S = 0.05
+TICK_S = 0.001
+_SLEEVE = load_params().sleeve
+CONTACT_ZONE_START_M = _SLEEVE.ring_entry_m - _SLEEVE.chamfer_depth_m
+"""Sleeve travel from neutral (m) where the sleeve's chamfers first touch the ring's (plant
+geometry: ring entry minus chamfer depth, 1.1 mm shipped); the physical check starts here."""
 CONFIG = TcuConfig()
 _ZERO_TORQUE_PHASES = {P.DISENGAGE, P.ENGAGE, P.SAFE_NEUTRAL, P.INIT, P.FAULT_LATCHED}
 
@@ -69,11 +78,33 @@ class Monitor:
             force = out.shift_force_request_n if out.shift_actuator_enable else 0.0
             if force != 0.0:
                 s = 1.0 if force > 0 else -1.0
+                gear = 2 if s > 0 else 1
+                # (a) what the TCU knew: rule 2 of the guard on its own inputs
+                seen = tcu.node.last_inputs
+                if seen is not None:
+                    along_seen = seen.sleeve_position_m * s
+                    if -self.neutral_window_m < along_seen < self.engaged_threshold_m:
+                        dw_seen = seen.motor_speed_rad_s / self.ratios[gear] - (
+                            seen.output_shaft_speed_rad_s
+                        )
+                        if not (seen.speed_valid and seen.inverter_valid) or not (
+                            abs(dw_seen) <= CONFIG.guard.engage_speed_difference_max_rad_s
+                        ):
+                            self.unsafe.append(
+                                (
+                                    now_s,
+                                    f"guard rule 2: {force:.0f} N to gear {gear}, "
+                                    f"measured dw {dw_seen:.2f}",
+                                )
+                            )
+                # (b) the physics: a force that can engage while truly unsynchronised
                 along = truth.sleeve_position_m * s
                 # a force braking a sleeve that moves away from gear s is not engaging it
                 approaching = truth.sleeve_velocity_m_s * s > -APPROACH_SPEED_M_S
-                if approaching and -self.neutral_window_m < along < self.engaged_threshold_m:
-                    gear = 2 if s > 0 else 1
+                # in contact, or reaching it before the next command (one 1 ms tick)
+                along_next_m = along + truth.sleeve_velocity_m_s * s * TICK_S
+                reaching = max(along, along_next_m) >= CONTACT_ZONE_START_M
+                if approaching and reaching and along < self.engaged_threshold_m:
                     dw = truth.motor_speed_rad_s / self.ratios[gear] - (
                         truth.output_shaft_speed_rad_s
                     )

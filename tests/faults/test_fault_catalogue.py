@@ -277,6 +277,13 @@ CASES = [
         lambda run: (_safe_neutral(run), _no_shift_after(run, 0.1)),
     ),
     Case(
+        "speed_sensor_loss_during_sync",
+        _plant("speed_sensor_loss", P.SPEED_SYNC, 0.01),
+        frozenset({F.SPEED_IMPLAUSIBLE}),
+        BUDGET_PLAUSIBILITY_S + 0.005,  # + one TSM cycle until the step is read
+        lambda run: (_safe_neutral(run), _no_shift_after(run, 0.25)),
+    ),
+    Case(
         "actuator_jammed",
         _plant("actuator_jammed", P.DISENGAGE, 0.0),
         frozenset({F.DISENGAGE_TIMEOUT}),
