@@ -1,0 +1,209 @@
+"""Mutation check of the fault tests: break the output guard, the RX timeout checks and the
+sequencer's phase timeouts one at a time and see whether tests/faults catches each.
+
+Each mutant is applied to a private copy of the source tree (the working tree is never
+touched); the fault tests run against the copy (``PYTHONPATH`` first) and stop at the first
+failure. A mutant is *killed* when the tests fail. Prints one line per mutant and the kill
+rate; ``--out`` writes a JSON summary.
+
+Run: ``.venv/bin/python tests/faults/mutate.py [--only NAME ...] [--out mutants.json]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@dataclass(frozen=True)
+class Mutant:
+    name: str
+    path: str
+    old: str
+    new: str
+
+
+MUTANTS = (
+    # ---- output guard (tcu/safety/guard.py)
+    Mutant(
+        "guard_engage_zone_always_allowed",
+        "tcu/safety/guard.py",
+        "if along_m <= -self.neutral_window_m or along_m >= self.engaged_threshold_m:",
+        "if True:",
+    ),
+    Mutant(
+        "guard_dw_check_inverted",
+        "tcu/safety/guard.py",
+        "return abs(dw) <= self.engage_dw_max_rad_s  # False for NaN",
+        "return abs(dw) >= self.engage_dw_max_rad_s",
+    ),
+    Mutant(
+        "guard_invalid_speeds_allow_engagement",
+        "tcu/safety/guard.py",
+        "        if not speeds_valid:\n            return False",
+        "        if not speeds_valid:\n            return True",
+    ),
+    Mutant(
+        "guard_force_kept_when_disabled_or_position_invalid",
+        "tcu/safety/guard.py",
+        "if force_n != 0.0 and (not enable or not position_valid):",
+        "if force_n != 0.0 and False:",
+    ),
+    Mutant(
+        "guard_zero_torque_phases_not_forced_off",
+        "tcu/safety/guard.py",
+        "if torque_limit == 0.0 and mode is not MotorMode.OFF:",
+        "if torque_limit < 0.0 and mode is not MotorMode.OFF:",
+    ),
+    Mutant(
+        "guard_torque_limit_not_applied",
+        "tcu/safety/guard.py",
+        "        if torque_nm > torque_limit:",
+        "        if torque_nm > 10.0 * torque_limit + 1e9:",
+    ),
+    Mutant(
+        "guard_force_limit_comparison_flipped",
+        "tcu/safety/guard.py",
+        "        if force_n > self.force_max_n:",
+        "        if force_n < self.force_max_n:",
+    ),
+    # ---- RX timeout supervision (can_io/rx.py)
+    Mutant(
+        "rx_timeout_never_fires",
+        "can_io/rx.py",
+        "if not state.timed_out and now_s - reference_s > state.timeout_s:",
+        "if not state.timed_out and now_s - reference_s > 1000.0 * state.timeout_s:",
+    ),
+    Mutant(
+        "rx_timeout_comparison_flipped",
+        "can_io/rx.py",
+        "if not state.timed_out and now_s - reference_s > state.timeout_s:",
+        "if not state.timed_out and now_s - reference_s < -state.timeout_s:",
+    ),
+    Mutant(
+        "rx_error_hysteresis_ignored",
+        "can_io/rx.py",
+        "return state.has_value and not state.timed_out and state.error_level < "
+        "self._error_threshold",
+        "return state.has_value and not state.timed_out",
+    ),
+    # ---- sequencer phase timeouts (tcu/sequencer/sequencer.py)
+    Mutant(
+        "phase_timeout_never_fires",
+        "tcu/sequencer/sequencer.py",
+        "self.phase_time_s >= budget - _TIME_EPS_S:",
+        "self.phase_time_s >= 1000.0 * budget:",
+    ),
+    Mutant(
+        "plausibility_debounce_never_elapses",
+        "tcu/sequencer/sequencer.py",
+        "if self.implausible_s >= cfg.sequencer.plausibility_debounce_s - _TIME_EPS_S:",
+        "if self.implausible_s >= 1000.0:",
+    ),
+    # ---- the actuator side of the contract (plant_sim/nodes.py)
+    Mutant(
+        "actuator_keeps_force_without_commands",
+        "plant_sim/nodes.py",
+        "            enable, force_n = False, 0.0\n",
+        "            enable, force_n = self.last_inputs.shift_actuator_enable, "
+        "self.last_inputs.shift_force_request_n\n",
+    ),
+)
+
+
+def _copy_tree(destination: Path) -> None:
+    listed = subprocess.run(
+        ["git", "ls-files", "-co", "--exclude-standard"],
+        cwd=REPO,
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.splitlines()
+    for name in listed:
+        source = REPO / name
+        if source.is_file():
+            target = destination / name
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, target)
+
+
+def run_mutant(mutant: Mutant, tests: list[str]) -> dict[str, object]:
+    with tempfile.TemporaryDirectory(prefix="mutant-") as tmp:
+        root = Path(tmp)
+        _copy_tree(root)
+        target = root / mutant.path
+        text = target.read_text()
+        if text.count(mutant.old) != 1:
+            return {"name": mutant.name, "status": "not-applied (source changed)"}
+        target.write_text(text.replace(mutant.old, mutant.new))
+        env = dict(os.environ, PYTHONPATH=str(root), NUMBA_CACHE_DIR=str(root / ".numba"))
+        check = subprocess.run(
+            [sys.executable, "-c", "import tcu, can_io; print(tcu.__file__, can_io.__file__)"],
+            cwd=root,
+            env=env,
+            capture_output=True,
+            text=True,
+        )
+        if str(root) not in check.stdout:
+            return {"name": mutant.name, "status": f"copy not imported: {check.stdout.strip()}"}
+        started = time.perf_counter()
+        result = subprocess.run(
+            [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *tests],
+            cwd=root,
+            env=env,
+            capture_output=True,
+            text=True,
+        )
+        lines = [line for line in result.stdout.splitlines() if line.startswith("FAILED")]
+        return {
+            "name": mutant.name,
+            "status": "killed" if result.returncode != 0 else "survived",
+            "killed_by": lines[0][7:120] if lines else "",
+            "wall_s": round(time.perf_counter() - started, 1),
+        }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--only", nargs="*", default=None)
+    parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument(
+        "--tests",
+        nargs="*",
+        default=["tests/faults/test_fault_catalogue.py"],
+        help="test paths run against each mutant",
+    )
+    args = parser.parse_args(argv)
+    chosen = [m for m in MUTANTS if args.only is None or m.name in args.only]
+    rows = []
+    for mutant in chosen:
+        row = run_mutant(mutant, args.tests)
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    applied = [r for r in rows if r["status"] in ("killed", "survived")]
+    killed = sum(1 for r in applied if r["status"] == "killed")
+    summary = {
+        "mutants": len(rows),
+        "applied": len(applied),
+        "killed": killed,
+        "kill_rate": round(killed / len(applied), 3) if applied else None,
+        "rows": rows,
+    }
+    print(f"kill rate: {killed}/{len(applied)}")
+    if args.out is not None:
+        args.out.write_text(json.dumps(summary, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
