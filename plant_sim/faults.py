@@ -29,11 +29,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+import tomllib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from can_io.faulty_bus import FrameFault, FrameFaultError
 from plant_sim.plant import MotorMode, Plant, PlantInputs, PlantOutputs
 
 PLANT_FAULT_KINDS = (
@@ -189,3 +193,81 @@ class PlantFaultInjector:
             elif kind in ("actuator_jammed", "actuator_weak"):
                 pass  # the plant's actual force already shows the fault
         return outputs
+
+
+# ----------------------------------------------------------------- scenario files (TOML)
+@dataclass(frozen=True)
+class FaultScenario:
+    """Faults of one run: frames the plant sends, frames the TCU sends, the plant itself."""
+
+    plant_frame: tuple[FrameFault, ...] = ()
+    tcu_frame: tuple[FrameFault, ...] = ()
+    plant: tuple[PlantFault, ...] = ()
+    seed: int = 0
+
+    def injector(self) -> PlantFaultInjector | None:
+        return PlantFaultInjector(self.plant, seed=self.seed) if self.plant else None
+
+
+_FRAME_KEYS = {f.name for f in dataclasses.fields(FrameFault)} | {"side"}
+_PLANT_KEYS = {f.name for f in dataclasses.fields(PlantFault)}
+
+
+def fault_scenario_from_mapping(document: Mapping[str, Any]) -> FaultScenario:
+    """Build from a parsed TOML document (``[[frame]]``, ``[[plant]]``, ``seed``); raises
+    :class:`PlantFaultError` naming the entry and key (one line)."""
+    unknown = sorted(set(document) - {"frame", "plant", "seed"})
+    if unknown:
+        raise PlantFaultError(f"{unknown[0]}: unknown key (known: frame, plant, seed)")
+    plant_frame: list[FrameFault] = []
+    tcu_frame: list[FrameFault] = []
+    for index, item in enumerate(document.get("frame", [])):
+        where = f"frame[{index}]"
+        if not isinstance(item, Mapping):
+            raise PlantFaultError(f"{where}: must be a table")
+        bad = sorted(set(item) - _FRAME_KEYS)
+        if bad:
+            raise PlantFaultError(f"{where}.{bad[0]}: unknown key")
+        values = dict(item)
+        side = values.pop("side", "plant")
+        if side not in ("plant", "tcu"):
+            raise PlantFaultError(f"{where}.side: {side!r} unknown (allowed: plant, tcu)")
+        if "messages" in values:
+            values["messages"] = tuple(values["messages"])
+        try:
+            fault = FrameFault(**values)
+        except FrameFaultError as exc:
+            raise PlantFaultError(f"{where}: {exc}") from None
+        except TypeError as exc:
+            raise PlantFaultError(f"{where}: {exc}") from None
+        (plant_frame if side == "plant" else tcu_frame).append(fault)
+    plant: list[PlantFault] = []
+    for index, item in enumerate(document.get("plant", [])):
+        where = f"plant[{index}]"
+        if not isinstance(item, Mapping):
+            raise PlantFaultError(f"{where}: must be a table")
+        bad = sorted(set(item) - _PLANT_KEYS)
+        if bad:
+            raise PlantFaultError(f"{where}.{bad[0]}: unknown key")
+        try:
+            plant.append(PlantFault(**dict(item)))
+        except PlantFaultError as exc:
+            raise PlantFaultError(f"{where}: {exc}") from None
+        except TypeError as exc:
+            raise PlantFaultError(f"{where}: {exc}") from None
+    seed = document.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise PlantFaultError(f"seed: must be an integer, got {seed!r}")
+    return FaultScenario(tuple(plant_frame), tuple(tcu_frame), tuple(plant), seed)
+
+
+def load_fault_scenario(path: str | Path) -> FaultScenario:
+    """Load a fault scenario TOML file (see docs/faults.md); errors name the entry and key."""
+    try:
+        with Path(path).open("rb") as handle:
+            document = tomllib.load(handle)
+    except OSError as exc:
+        raise PlantFaultError(f"{path}: cannot read ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise PlantFaultError(f"{path}: not valid TOML ({exc})") from None
+    return fault_scenario_from_mapping(document)
