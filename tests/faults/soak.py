@@ -243,7 +243,9 @@ def run_one(rng: random.Random, index: int, max_s: float = 3.5) -> dict[str, Any
     }
 
 
-def soak(shifts: int, seed: int = 1) -> SoakSummary:
+def soak(shifts: int, seed: int = 1, progress: Path | None = None) -> SoakSummary:
+    """Run ``shifts`` shifts; with ``progress``, the summary so far is rewritten there every
+    50 shifts (a long run interrupted still leaves its counts)."""
     rng = random.Random(seed)
     summary = SoakSummary()
     started = time.perf_counter()
@@ -269,6 +271,9 @@ def soak(shifts: int, seed: int = 1) -> SoakSummary:
             bad = True
         if bad:
             summary.failures.append(row)
+        if progress is not None and summary.shifts % 50 == 0:
+            summary.wall_s = time.perf_counter() - started
+            progress.write_text(json.dumps(summary.as_dict(), indent=2) + "\n")
     summary.wall_s = time.perf_counter() - started
     return summary
 
@@ -279,7 +284,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
-    summary = soak(args.shifts, args.seed)
+    summary = soak(args.shifts, args.seed, progress=args.out)
     text = json.dumps(summary.as_dict(), indent=2)
     print(text)
     if args.out is not None:
