@@ -198,7 +198,10 @@ def test_tcu_leaves_init_once_the_plant_runs(realtime_run: RealtimeRun) -> None:
         for line in realtime_run.tcu.stdout().splitlines()
         if (m := PHASE_LINE.match(line.strip()))
     ]
-    assert printed[:1] == ["INIT"] and len(printed) > 1, realtime_run.tcu.stdout()
+    # The first tick may already see valid inputs (plant frames queued since the TCU opened
+    # its socket) and print IN_GEAR straight away; either way it must not stay in INIT.
+    assert printed[:1] in (["INIT"], ["IN_GEAR"]), realtime_run.tcu.stdout()
+    assert any(p != "INIT" for p in printed), realtime_run.tcu.stdout()
     print("TCU phases (real time):", printed)
     print("TCU summary:", realtime_run.tcu.stdout().strip().splitlines()[-1])
 
