@@ -62,8 +62,6 @@ BAD_CRC_FRAMES = 3
 INJECT_DELAY_S = 0.5
 """Wall time after the TCU's start banner (its loop starts right after) before injecting."""
 INJECT_SPACING_S = 0.3
-ACTUATOR_REPORTED_FAULT = 11
-"""FaultCode the TCU would latch if it took the injected frames' ActuatorState FAULT."""
 PLANT_READY_TIMEOUT_S = 300.0
 RUN_TIMEOUT_S = 300.0
 DECODE_TIMEOUT_S = 180.0
@@ -226,16 +224,15 @@ def test_periods_are_never_shorter_than_the_dbc_cycle(realtime_run: RealtimeRun)
         assert period_s >= PERIOD_FLOOR_FRACTION * spec.cycle_time_s, name
 
 
-def test_bad_crc_frames_are_counted_and_not_taken(realtime_run: RealtimeRun) -> None:
-    """The injected frames reached the bus while the TCU ran; its RX fault count is at least
-    their number and it never latched the actuator fault they carry. (In real time in the guest
-    the count also holds timeouts, so only a lower bound is honest here; the exact count is
-    pinned by the lockstep test.)"""
+def test_bad_crc_frames_are_counted(realtime_run: RealtimeRun) -> None:
+    """The injected frames reached the bus while the TCU ran, and its RX fault count is at least
+    their number. (In real time in the guest the count also holds timeouts, so only a lower bound
+    is honest here. That the values of a bad frame are never taken is pinned by the lockstep
+    test: here the fault code they would cause, ACTUATOR_REPORTED_FAULT, also follows from the
+    actuator's own SAFE_STOP whenever the slow guest delays the TCU's commands beyond 10 ms.)"""
     run = realtime_run
     window = [f for f in run.tcu_window if f.data in run.injected]
     assert len(window) == BAD_CRC_FRAMES, "injected frames missing while the TCU ran"
     match = re.search(r"RX faults (\d+)", run.tcu.stdout())
     assert match is not None, run.tcu.stdout()
     assert int(match.group(1)) >= BAD_CRC_FRAMES
-    faults = {int(f.signals["FaultCode"]) for f in run.decoded if f.message == "TCU_Status"}
-    assert ACTUATOR_REPORTED_FAULT not in faults
