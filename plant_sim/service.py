@@ -58,6 +58,8 @@ from plant_sim.plant import Plant
 TIME_MODES = ("realtime", "lockstep")
 TICK_S = 0.001
 """The plant nodes' tick: the fastest DBC cycle (1 ms, TCU_ShiftCmd/SAC_Status)."""
+REALTIME_STEP_MAX_S = 0.005
+"""In real time, the most the plant advances in one tick (s); beyond it, it falls behind."""
 
 
 class PlantServiceConfigError(ValueError):
@@ -297,6 +299,9 @@ class PlantService:
         self._tick_index = 0
         self._stopped = False
         self.overruns = 0
+        self.lag_s = 0.0
+        """Wall time the real-time plant could not simulate (see :meth:`realtime_tick`)."""
+        self._last_realtime_s: float | None = None
 
     @property
     def now_s(self) -> float:
@@ -334,10 +339,24 @@ class PlantService:
         self._tick_index += 1
 
     def realtime_tick(self, now_s: float) -> None:
+        """One real-time tick at wall time ``now_s`` (s since start).
+
+        The plant advances by the wall time since the previous tick, but by at most
+        :data:`REALTIME_STEP_MAX_S`: a plant that cannot keep up (a slow machine, a stalled
+        process) falls behind by the rest, counted in :attr:`lag_s`, instead of integrating ever
+        longer steps with stale commands.
+        """
         frames: list[can.Message] = []
         for bus in distinct_buses(self.buses):
             frames.extend(receive_pending(bus))
-        self._tick(frames, now_s)
+        if self._last_realtime_s is None:
+            dt_s = 0.0
+        else:
+            elapsed_s = max(0.0, now_s - self._last_realtime_s)
+            dt_s = min(elapsed_s, REALTIME_STEP_MAX_S)
+            self.lag_s += elapsed_s - dt_s
+        self._last_realtime_s = now_s
+        self._tick(frames, now_s, dt_s)
         self._tick_index += 1
 
     def run(self, duration_s: float | None = None) -> None:

@@ -117,7 +117,8 @@ def run(args: argparse.Namespace) -> int:
             )
         print(
             f"stopped at {service.now_s:.3f} s; "
-            f"actuator safe stops {service.nodes.safe_stop_events}",
+            f"actuator safe stops {service.nodes.safe_stop_events}"
+            + (f"; fell behind real time by {service.lag_s:.3f} s" if service.lag_s > 0 else ""),
             flush=True,
         )
     return 0
