@@ -11,7 +11,6 @@ Standalone: ``.venv/bin/python -m benchmarks.codec_speed [--quick]``
 
 from __future__ import annotations
 
-import argparse
 import time
 from collections.abc import Callable
 from typing import Any
@@ -20,7 +19,14 @@ import cantools
 import cantools.database
 from cantools.autosar.end_to_end import apply_profile2_crc, check_profile2_crc
 
-from benchmarks.report import BenchResult, format_result, paired_ratio, ratio, repeated, single
+from benchmarks.report import (
+    BenchResult,
+    paired_ratio,
+    ratio,
+    repeated,
+    run_standalone,
+    single,
+)
 from can_io import Codec, RxSupervisor
 
 RX_MESSAGES = ["SAC_Status", "INV_Status", "TSM_Speeds", "VCU_Request", "VCU_Vehicle"]
@@ -222,12 +228,7 @@ def run(quick: bool) -> list[BenchResult]:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("--quick", action="store_true")
-    args = parser.parse_args()
-    for result in run(args.quick):
-        print(format_result(result))
-    return 0
+    return run_standalone(run, __doc__)
 
 
 if __name__ == "__main__":

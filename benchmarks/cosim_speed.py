@@ -14,7 +14,6 @@ Standalone: ``.venv/bin/python -m benchmarks.cosim_speed [--quick]``
 
 from __future__ import annotations
 
-import argparse
 import subprocess
 import sys
 import time
@@ -22,10 +21,10 @@ import time
 from benchmarks.report import (
     BenchResult,
     Figure,
-    format_result,
     paired_ratio,
     ratio,
     repeated,
+    run_standalone,
     single,
 )
 
@@ -115,12 +114,7 @@ def run(quick: bool) -> list[BenchResult]:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("--quick", action="store_true")
-    args = parser.parse_args()
-    for result in run(args.quick):
-        print(format_result(result))
-    return 0
+    return run_standalone(run, __doc__)
 
 
 if __name__ == "__main__":

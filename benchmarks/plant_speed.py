@@ -14,7 +14,6 @@ Standalone: ``.venv/bin/python -m benchmarks.plant_speed [--quick]``
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import statistics
@@ -24,7 +23,14 @@ import tempfile
 import time
 from typing import Any
 
-from benchmarks.report import BenchResult, Figure, format_result, ratio, repeated, single
+from benchmarks.report import (
+    BenchResult,
+    Figure,
+    ratio,
+    repeated,
+    run_standalone,
+    single,
+)
 
 KPI_FIELDS = (
     ("t_s_s", "engaging time t_s", "s"),
@@ -312,12 +318,7 @@ def convergence(params: object) -> BenchResult:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("--quick", action="store_true")
-    args = parser.parse_args()
-    for result in run(args.quick):
-        print(format_result(result))
-    return 0
+    return run_standalone(run, __doc__)
 
 
 if __name__ == "__main__":

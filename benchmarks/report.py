@@ -17,7 +17,7 @@ import os
 import platform
 import statistics
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -312,3 +312,17 @@ def format_result(result: BenchResult) -> str:
 
 def format_table(results: Sequence[BenchResult]) -> str:
     return "\n\n".join(format_result(r) for r in results)
+
+
+def run_standalone(
+    run: Callable[[bool], Sequence[BenchResult]], doc: str | None, argv: Sequence[str] | None = None
+) -> int:
+    """``python -m benchmarks.X [--quick]`` for a group module whose only option is --quick."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=(doc or "").splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args(argv)
+    for result in run(args.quick):
+        print(format_result(result))
+    return 0

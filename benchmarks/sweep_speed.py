@@ -12,12 +12,17 @@ Standalone: ``.venv/bin/python -m benchmarks.sweep_speed [--quick]``
 
 from __future__ import annotations
 
-import argparse
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 
-from benchmarks.report import BenchResult, format_result, paired_ratio, repeated, single
+from benchmarks.report import (
+    BenchResult,
+    paired_ratio,
+    repeated,
+    run_standalone,
+    single,
+)
 
 
 def _burn(iterations: int) -> int:
@@ -128,12 +133,7 @@ def run(quick: bool) -> list[BenchResult]:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("--quick", action="store_true")
-    args = parser.parse_args()
-    for result in run(args.quick):
-        print(format_result(result))
-    return 0
+    return run_standalone(run, __doc__)
 
 
 if __name__ == "__main__":
