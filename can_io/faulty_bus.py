@@ -7,7 +7,13 @@ untouched, because they are simulation plumbing, not vehicle traffic: a node tha
 or bus-off keeps ticking the co-simulation, and its peers see the silence in simulated time.
 
 Fault kinds (``FrameFault.kind``), each within ``[start_s, end_s)`` of the time source and on at
-most ``max_frames`` frames (None: every matching frame):
+most ``max_frames`` frames (None: every matching frame). ``every_frames`` N makes a fault
+intermittent: of every N matching frames in the window, the first ``altered_frames`` are
+altered and the rest pass untouched (counted from the first matching frame; ``every_frames=5,
+altered_frames=3`` alters frames 1-3, 6-8, ... and lets 4-5, 9-10, ... through), so a receiver
+sees frequent errors while good frames still arrive every N cycles (not for ``babble``, which
+acts on every send). A receiver with a counter check rejects the first good frame after an
+altered one as a loss, so only a run of two or more good frames gets a frame accepted:
 
 =============== ===========================================================================
 ``drop``        frame lost (``max_frames=1``: a single loss; ``N``: a burst of N)
@@ -85,6 +91,8 @@ class FrameFault:
     dlc: int = 2
     babble_id: int = 0x001
     flood_frames: int = 8
+    every_frames: int | None = None
+    altered_frames: int = 1
 
     def __post_init__(self) -> None:
         if self.kind not in FRAME_FAULT_KINDS:
@@ -107,6 +115,12 @@ class FrameFault:
             raise FrameFaultError(f"fault.babble_id: must be 0..0x7DF, got {self.babble_id:#x}")
         if self.flood_frames < 0:
             raise FrameFaultError(f"fault.flood_frames: must be >= 0, got {self.flood_frames}")
+        if self.every_frames is not None and self.every_frames < 2:
+            raise FrameFaultError(f"fault.every_frames: must be >= 2, got {self.every_frames}")
+        if not 1 <= self.altered_frames < (self.every_frames or 2):
+            raise FrameFaultError(
+                f"fault.altered_frames: must be 1..every_frames - 1, got {self.altered_frames}"
+            )
 
     def active(self, now_s: float) -> bool:
         return self.start_s <= now_s < self.end_s
@@ -154,6 +168,7 @@ class FaultyBus(can.BusABC):
             except Exception as exc:
                 raise FrameFaultError(f"fault.messages: {exc}") from None
         self._affected = [0] * len(self.faults)
+        self._matching = [0] * len(self.faults)
         self._bus_off_reported = [False] * len(self.faults)
         self._delayed: list[tuple[float, can.Message]] = []
         self.injected: dict[str, int] = {kind: 0 for kind in FRAME_FAULT_KINDS}
@@ -197,7 +212,13 @@ class FaultyBus(can.BusABC):
         if fault.max_frames is not None and self._affected[index] >= fault.max_frames:
             return False
         ids = self._ids[index]
-        return ids is None or frame.arbitration_id in ids
+        if ids is not None and frame.arbitration_id not in ids:
+            return False
+        if fault.every_frames is None:
+            return True
+        position = self._matching[index] % fault.every_frames
+        self._matching[index] += 1
+        return position < fault.altered_frames
 
     def _apply(self, msg: can.Message, now_s: float) -> Iterable[can.Message]:
         frames = [msg]

@@ -1,10 +1,12 @@
 """Mutation check of the fault tests: break the output guard, the RX timeout checks and the
-sequencer's phase timeouts one at a time and see whether tests/faults catches each.
+sequencer's phase timeouts one at a time and see whether tests/faults catches each (by default
+the catalogue and the guard-backstop tests, which inject faults into the TCU's own software).
 
 Each mutant is applied to a private copy of the source tree (the working tree is never
 touched); the fault tests run against the copy (``PYTHONPATH`` first) and stop at the first
-failure. A mutant is *killed* when the tests fail. Prints one line per mutant and the kill
-rate; ``--out`` writes a JSON summary.
+failure. A mutant is *killed* when the tests fail. First the unmutated copy runs (the
+baseline): if the tests fail there, nothing is counted and the exit status is 1. Prints one
+line per mutant and the kill rate; ``--out`` writes a JSON summary.
 
 Run: ``.venv/bin/python tests/faults/mutate.py [--only NAME ...] [--out mutants.json]``
 """
@@ -137,15 +139,19 @@ def _copy_tree(destination: Path) -> None:
             shutil.copy2(source, target)
 
 
-def run_mutant(mutant: Mutant, tests: list[str]) -> dict[str, object]:
+def run_mutant(mutant: Mutant | None, tests: list[str]) -> dict[str, object]:
+    """Run ``tests`` on a copy of the tree with ``mutant`` applied (None: the copy unmutated,
+    the baseline, which must pass for the kill counts to mean anything)."""
+    name = "baseline (no mutant)" if mutant is None else mutant.name
     with tempfile.TemporaryDirectory(prefix="mutant-") as tmp:
         root = Path(tmp)
         _copy_tree(root)
-        target = root / mutant.path
-        text = target.read_text()
-        if text.count(mutant.old) != 1:
-            return {"name": mutant.name, "status": "not-applied (source changed)"}
-        target.write_text(text.replace(mutant.old, mutant.new))
+        if mutant is not None:
+            target = root / mutant.path
+            text = target.read_text()
+            if text.count(mutant.old) != 1:
+                return {"name": name, "status": "not-applied (source changed)"}
+            target.write_text(text.replace(mutant.old, mutant.new))
         env = dict(os.environ, PYTHONPATH=str(root), NUMBA_CACHE_DIR=str(root / ".numba"))
         check = subprocess.run(
             [sys.executable, "-c", "import tcu, can_io; print(tcu.__file__, can_io.__file__)"],
@@ -155,7 +161,7 @@ def run_mutant(mutant: Mutant, tests: list[str]) -> dict[str, object]:
             text=True,
         )
         if str(root) not in check.stdout:
-            return {"name": mutant.name, "status": f"copy not imported: {check.stdout.strip()}"}
+            return {"name": name, "status": f"copy not imported: {check.stdout.strip()}"}
         started = time.perf_counter()
         result = subprocess.run(
             [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *tests],
@@ -166,7 +172,7 @@ def run_mutant(mutant: Mutant, tests: list[str]) -> dict[str, object]:
         )
         lines = [line for line in result.stdout.splitlines() if line.startswith("FAILED")]
         return {
-            "name": mutant.name,
+            "name": name,
             "status": "killed" if result.returncode != 0 else "survived",
             "killed_by": lines[0][7:120] if lines else "",
             "wall_s": round(time.perf_counter() - started, 1),
@@ -180,11 +186,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--tests",
         nargs="*",
-        default=["tests/faults/test_fault_catalogue.py"],
+        default=["tests/faults/test_fault_catalogue.py", "tests/faults/test_guard_backstop.py"],
         help="test paths run against each mutant",
+    )
+    parser.add_argument(
+        "--no-baseline", action="store_true", help="skip the run of the unmutated copy"
     )
     args = parser.parse_args(argv)
     chosen = [m for m in MUTANTS if args.only is None or m.name in args.only]
+    if not args.no_baseline:
+        baseline = run_mutant(None, args.tests)
+        print(json.dumps(baseline), flush=True)
+        if baseline["status"] != "survived":
+            print("baseline: the tests fail without any mutant; kill counts would be void")
+            if args.out is not None:
+                args.out.write_text(json.dumps({"baseline": baseline}, indent=2) + "\n")
+            return 1
     rows = []
     for mutant in chosen:
         row = run_mutant(mutant, args.tests)

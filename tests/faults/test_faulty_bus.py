@@ -118,6 +118,39 @@ def test_repeat_delay_and_dlc() -> None:
         receiver.shutdown()
 
 
+def test_every_frames_makes_a_fault_intermittent_on_its_own_messages_only() -> None:
+    """``every_frames=5, altered_frames=3``: of every 5 matching frames in the window the
+    first 3 are corrupted, 2 pass; frames of other messages pass and do not count."""
+    sender, receiver, clock = _pair(
+        [FrameFault("corrupt", 0.002, messages=("SAC_Status",), every_frames=5, altered_frames=3)]
+    )
+    try:
+        for k in range(14):
+            clock[0] = k * 0.001
+            sender.send(CODEC.encode("SAC_Status", {"ActuatorState": 1}, counter=k % 16))
+            sender.send(CODEC.encode("INV_Status", {"InverterState": 1}, counter=k % 16))
+        got = _received(receiver)
+        sac = [f for f in got if f.arbitration_id == CODEC.message("SAC_Status").frame_id]
+        inv = [f for f in got if f.arbitration_id == CODEC.message("INV_Status").frame_id]
+        good = [k for k, f in enumerate(sac) if CODEC.check_e2e("SAC_Status", f.data)]
+        # ticks 0, 1 before the window; then 2-4 bad, 5-6 good, 7-9 bad, 10-11 good, 12-13 bad
+        assert good == [0, 1, 5, 6, 10, 11]
+        # at a supervised receiver the first good frame after a bad run is a counter error
+        rx = RxSupervisor(CODEC, ("SAC_Status",))
+        for k, f in enumerate(sac):
+            rx.process(f, k * 0.001)
+        assert rx.counters("SAC_Status").accepted == 4  # ticks 0, 1, 6, 11
+        assert all(CODEC.check_e2e("INV_Status", f.data) for f in inv) and len(inv) == 14
+        assert sender.injected["corrupt"] == 8
+        with pytest.raises(FrameFaultError, match=r"fault\.every_frames"):
+            FrameFault("corrupt", 0.0, every_frames=1)
+        with pytest.raises(FrameFaultError, match=r"fault\.altered_frames"):
+            FrameFault("corrupt", 0.0, every_frames=4, altered_frames=4)
+    finally:
+        sender.shutdown()
+        receiver.shutdown()
+
+
 def test_bus_off_raises_and_reports_an_error_frame_then_recovers() -> None:
     sender, receiver, clock = _pair([FrameFault("bus_off", 0.0, 0.002)])
     try:
