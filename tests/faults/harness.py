@@ -45,7 +45,10 @@ CONTACT_ZONE_START_M = _SLEEVE.ring_entry_m - _SLEEVE.chamfer_depth_m
 """Sleeve travel from neutral (m) where the sleeve's chamfers first touch the ring's (plant
 geometry: ring entry minus chamfer depth, 1.1 mm shipped); the physical check starts here."""
 CONFIG = TcuConfig()
-_ZERO_TORQUE_PHASES = {P.DISENGAGE, P.ENGAGE, P.SAFE_NEUTRAL, P.INIT, P.FAULT_LATCHED}
+ZERO_TORQUE_PHASES = frozenset({P.DISENGAGE, P.ENGAGE, P.SAFE_NEUTRAL, P.INIT, P.FAULT_LATCHED})
+LATENCY_S = 0.015
+"""Detection latency added to every budget (s): TCU_Status cycle (10 ms) + lockstep transport
+and sequencer ticks, from a fault's start to its code on the bus."""
 
 
 @dataclass
@@ -113,7 +116,7 @@ class Monitor:
                             (now_s, f"engagement force {force:.0f} N to gear {gear}, dw {dw:.2f}")
                         )
             torque = out.motor_torque_request_nm
-            if phase in _ZERO_TORQUE_PHASES:
+            if phase in ZERO_TORQUE_PHASES:
                 if out.motor_mode is not MotorMode.OFF or torque != 0.0:
                     self.unsafe.append((now_s, f"torque {torque:.1f} N·m in {phase.name}"))
             else:

@@ -196,8 +196,11 @@ def main(argv: list[str] | None = None) -> int:
     chosen = [m for m in MUTANTS if args.only is None or m.name in args.only]
     if not args.no_baseline:
         baseline = run_mutant(None, args.tests)
+        passed = baseline["status"] == "survived"  # no mutant: "survived" = the tests pass
+        if baseline["status"] in ("survived", "killed"):
+            baseline["status"] = "tests pass" if passed else "tests fail"
         print(json.dumps(baseline), flush=True)
-        if baseline["status"] != "survived":
+        if not passed:
             print("baseline: the tests fail without any mutant; kill counts would be void")
             if args.out is not None:
                 args.out.write_text(json.dumps({"baseline": baseline}, indent=2) + "\n")

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import pytest
-from harness import CONFIG, FaultRun, P, at_phase, run_faults
+from harness import CONFIG, LATENCY_S, FaultRun, P, at_phase, run_faults
 
 from can_io.faulty_bus import FrameFault
 from cosim.run import CosimScenario
@@ -24,7 +24,6 @@ from tcu.types import FaultCode, MotorMode
 
 F = FaultCode
 SEQ = CONFIG.sequencer
-LATENCY_S = 0.015  # TCU_Status cycle (10 ms) + lockstep transport and sequencer ticks
 BUDGET_RX_1MS_S = 0.010 + LATENCY_S  # 10 x 1 ms timeout, or 5 bad frames (hysteresis)
 BUDGET_RX_5MS_S = 0.050 + LATENCY_S
 BUDGET_RX_10MS_S = 0.100 + LATENCY_S

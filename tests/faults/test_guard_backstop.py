@@ -29,7 +29,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from harness import CONFIG, Monitor, P, at_phase
+from harness import CONFIG, LATENCY_S, ZERO_TORQUE_PHASES, Monitor, P, at_phase
 
 from can_io.faulty_bus import FrameFault
 from can_io.rx import DEFAULT_ERROR_THRESHOLD
@@ -41,11 +41,9 @@ from tcu.types import FaultCode, MotorMode, ShiftPhase, TcuOutputs
 
 F = FaultCode
 LIMITS = CONFIG.limits
-ZERO_TORQUE_PHASES = frozenset({P.DISENGAGE, P.ENGAGE, P.SAFE_NEUTRAL, P.INIT, P.FAULT_LATCHED})
 FORCE_LSB_N = 0.1  # DBC resolution of ShiftForceRequest_N
 TORQUE_LSB_NM = 0.01  # DBC resolution of MotorTorqueRequest_Nm
 IN_GEAR_1 = CosimScenario(shifts=(), duration_s=0.4)
-LATENCY_S = 0.015  # as the catalogue: TCU_Status cycle + lockstep transport + sequencer tick
 
 
 # ---------------------------------------------------------------- software faults
