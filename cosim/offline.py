@@ -89,6 +89,8 @@ def _tcu_inputs(
         vehicle_speed_m_s=vehicle.vehicle_speed_m_s,
         vehicle_accel_m_s2=vehicle.vehicle_accel_m_s2,
         vehicle_valid=True,
+        # sent one tick before it is seen (the lockstep transport delay): fresh at age 0
+        actuator_age_s=max(0.0, now_s - seen["SAC_Status"][0] - TICK_S),
     )
 
 

@@ -167,6 +167,13 @@ class SequencerConfig(_Section):
     # engagement attempts after the first (back off to neutral, re-sync, engage again)
     engage_retries: int = _num(1, 0, 10, "")
     plausibility_debounce_s: float = _num(0.02, 0.0, 1.0, "s")
+    # a sleeve pushed with at least this reported force in DISENGAGE or SAFE_NEUTRAL whose
+    # fresh position readings stay within the tolerance for the time is not moving as the
+    # force says: the position sensor is frozen (not debounced further; a free sleeve moves
+    # about 30 um in the first 3 ms at 150-280 N, measured)
+    frozen_position_force_min_n: float = _num(150.0, 1.0, 10000.0, "N")
+    frozen_position_tolerance_m: float = _num(3e-6, 0.0, 0.001, "m")
+    frozen_position_time_s: float = _num(0.003, 0.001, 1.0, "s")
     # the sleeve must stay beyond the engaged threshold this long before torque comes back
     # (a sleeve that bounces off the end stop is not engaged yet)
     engaged_hold_s: float = _num(0.005, 0.0, 0.1, "s")

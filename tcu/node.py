@@ -12,6 +12,7 @@ core itself commands the safe values (actuator disabled, motor off) on those fra
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
@@ -49,6 +50,11 @@ _INPUT_SENDER = {
 _ACTUATOR_STATES = {int(s): s for s in ActuatorState}
 _INVERTER_STATES = {int(s): s for s in InverterState}
 _SHIFT_REQUESTS = {int(s): s for s in ShiftRequest}
+
+
+def _age_s(last_update_s: float | None, now_s: float) -> float:
+    """Age (s) of a message's values; infinite before the first frame."""
+    return math.inf if last_update_s is None else max(0.0, now_s - last_update_s)
 
 
 @dataclass(frozen=True)
@@ -201,6 +207,7 @@ class TcuNode:
             vehicle_valid=rx.valid("VCU_Request")
             and rx.valid("VCU_Vehicle")
             and shift_request is not None,
+            actuator_age_s=_age_s(rx.last_update_s("SAC_Status"), now_s),
         )
 
     def _set_command_values(self, outputs: TcuOutputs) -> None:

@@ -120,6 +120,8 @@ class TcuInputs:
     vehicle_speed_m_s: float
     vehicle_accel_m_s2: float
     vehicle_valid: bool
+    # age of the SAC_Status values (s): 0 when a new frame arrived for this cycle
+    actuator_age_s: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)

@@ -31,6 +31,8 @@ P = ShiftPhase
 _SHIFTING = frozenset({P.TORQUE_REDUCTION, P.DISENGAGE, P.SPEED_SYNC, P.ENGAGE, P.TORQUE_RESTORE})
 # phases in which the engaged gear is known and must match the sleeve position and the speeds
 _IN_GEAR_PHASES = frozenset({P.IN_GEAR, P.TORQUE_REDUCTION, P.TORQUE_RESTORE})
+# phases in which the shift force moves a free sleeve (no blocker holds it back)
+_FREE_MOVE_PHASES = frozenset({P.DISENGAGE, P.SAFE_NEUTRAL})
 
 # timers accumulate dt; the tolerance keeps n·dt == budget from missing by a rounding error
 _TIME_EPS_S = 1e-9
@@ -108,6 +110,9 @@ class Sequencer:
         self.sync_hold_s = 0.0
         self.engaged_hold_s = 0.0
         self.implausible_s = 0.0
+        # frozen position under force (see _position_frozen_under_force)
+        self.frozen_s = 0.0
+        self._frozen_reference_m: float | None = None
         self.speed_jumped = False
         self._last_output_speed_rad_s: float | None = None
         self.last_events: list[Event] = []
@@ -209,6 +214,8 @@ class Sequencer:
                 events.append((Event.PLAUSIBILITY_FAILED, implausible))
         else:
             self.implausible_s = 0.0
+        if self._position_frozen_under_force(inputs, valid, dt_s):
+            events.append((Event.PLAUSIBILITY_FAILED, FaultCode.POSITION_IMPLAUSIBLE))
 
         budget = self.budgets_s.get(phase)
         budget_running = not (phase is P.SAFE_NEUTRAL and self.neutral_confirmed)
@@ -352,6 +359,39 @@ class Sequencer:
             if abs(dw) > self.config.sequencer.speed_plausibility_tolerance_rad_s:
                 return FaultCode.SPEED_IMPLAUSIBLE
         return FaultCode.NONE
+
+    def _position_frozen_under_force(self, inputs: TcuInputs, valid: Validity, dt_s: float) -> bool:
+        """True when the sleeve is pushed hard but its position reading does not move.
+
+        In DISENGAGE and SAFE_NEUTRAL nothing holds the sleeve against
+        ``sequencer.frozen_position_force_min_n`` of reported force: fresh readings that stay
+        within ``frozen_position_tolerance_m`` of each other for ``frozen_position_time_s``
+        mean a frozen sensor, and a loop on a frozen reading pushes the sleeve across neutral
+        into the other gear. Only fresh SAC_Status frames count (``actuator_age_s`` < dt), so
+        lost frames (held values) are left to the RX timeout. Not in ENGAGE, where a blocker
+        legitimately holds the sleeve still.
+        """
+        cfg = self.config.sequencer
+        pushing = (
+            self.phase in _FREE_MOVE_PHASES
+            and valid.actuator
+            and not self.position_distrusted
+            and abs(inputs.shift_force_actual_n) >= cfg.frozen_position_force_min_n
+        )
+        if not pushing:
+            self._frozen_reference_m = None
+            self.frozen_s = 0.0
+            return False
+        if not inputs.actuator_age_s < dt_s:
+            return False  # no new reading this cycle: neither evidence nor counter-evidence
+        x = inputs.sleeve_position_m
+        reference = self._frozen_reference_m
+        if reference is None or not abs(x - reference) <= cfg.frozen_position_tolerance_m:
+            self._frozen_reference_m = x
+            self.frozen_s = 0.0
+            return False
+        self.frozen_s += dt_s
+        return self.frozen_s >= cfg.frozen_position_time_s - _TIME_EPS_S
 
     def _latch(self, code: FaultCode) -> None:
         if code in TRANSIENT_CODES:

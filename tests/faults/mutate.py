@@ -112,6 +112,12 @@ MUTANTS = (
         "if self.implausible_s >= cfg.sequencer.plausibility_debounce_s - _TIME_EPS_S:",
         "if self.implausible_s >= 1000.0:",
     ),
+    Mutant(
+        "frozen_position_check_never_fires",
+        "tcu/sequencer/sequencer.py",
+        "return self.frozen_s >= cfg.frozen_position_time_s - _TIME_EPS_S",
+        "return self.frozen_s >= 1000.0",
+    ),
     # ---- the actuator side of the contract (plant_sim/nodes.py)
     Mutant(
         "actuator_keeps_force_without_commands",

@@ -28,6 +28,9 @@ BUDGET_RX_1MS_S = 0.010 + LATENCY_S  # 10 x 1 ms timeout, or 5 bad frames (hyste
 BUDGET_RX_5MS_S = 0.050 + LATENCY_S
 BUDGET_RX_10MS_S = 0.100 + LATENCY_S
 BUDGET_PLAUSIBILITY_S = SEQ.plausibility_debounce_s + LATENCY_S
+# the reported force reaches frozen_position_force_min_n (150 of 300 N through the actuator's
+# 3 ms lag, one tick of transport) within 3 ms, then frozen_position_time_s
+BUDGET_FROZEN_S = 0.003 + SEQ.frozen_position_time_s + LATENCY_S
 BUDGET_CONTRACT_S = 0.010 + LATENCY_S  # the actuator's command timeout, then SAFE_STOP seen
 RX_INVALID = {F.ACTUATOR_RX_INVALID, F.INVERTER_RX_INVALID, F.SPEED_RX_INVALID}
 RECOVERY = CosimScenario(
@@ -87,6 +90,13 @@ def _latched_no_force(run: FaultRun) -> None:
     out = run.result.tcu.node.last_outputs
     assert out is not None and out.shift_force_request_n == 0.0
     assert P.ENGAGE not in [c.phase for c in run.result.phases if c.time_s > 0.3]
+
+
+def _stuck_from_torque_reduction() -> tuple[dict[str, Any], float]:
+    """Position reading frozen at the in-gear value from TORQUE_REDUCTION on; it becomes
+    detectable when DISENGAGE starts pushing (the budget counts from there)."""
+    faults, _ = _plant("position_stuck", P.TORQUE_REDUCTION)()
+    return faults, at_phase(P.DISENGAGE)
 
 
 @dataclass(frozen=True)
@@ -269,6 +279,13 @@ CASES = [
         _latched_no_force,
     ),
     Case(
+        "position_stuck_during_disengagement",
+        _stuck_from_torque_reduction,
+        frozenset({F.POSITION_IMPLAUSIBLE}),
+        BUDGET_FROZEN_S,
+        _latched_no_force,
+    ),
+    Case(
         "speed_sensor_loss_in_gear",
         _plant("speed_sensor_loss", 0.05),
         frozenset({F.SPEED_IMPLAUSIBLE}),
@@ -350,19 +367,6 @@ def test_the_actuator_drops_its_force_when_tcu_commands_stop() -> None:
     assert stop_s is not None and 0.0 < stop_s - start_s <= 0.010 + 0.002
     plant_in = run.result.plant.nodes.last_inputs
     assert plant_in.shift_force_request_n == 0.0 and not plant_in.shift_actuator_enable
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="known hazard: a position sensor frozen at the in-gear value during DISENGAGE makes "
-    "the disengage loop push the sleeve across neutral into the unsynchronised other gear; "
-    "found only after disengage_budget_s. Needs a frozen-signal / force-motion plausibility "
-    "check (design change, docs/faults.md)",
-)
-def test_position_sensor_stuck_during_disengagement_is_safe() -> None:
-    faults, _start_s = _plant("position_stuck", P.TORQUE_REDUCTION)()
-    run = run_faults(**faults)
-    assert run.monitor.unsafe == []
 
 
 @pytest.mark.xfail(

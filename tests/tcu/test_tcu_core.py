@@ -346,3 +346,65 @@ def test_request_during_startup_is_held_until_in_gear() -> None:
     history = run(core, toy, 1.0)
     assert phases(history) == [P.IN_GEAR, *FULL_SHIFT[1:]]
     assert toy.engaged == 2
+
+
+def _run_reporting_force(
+    core: TcuCore, toy: ToyPlant, seconds: float, frozen_m: float | None, age_s: float = 0.0
+) -> list[TcuOutputs]:
+    """Closed loop in which SAC_Status reports the commanded force of the previous cycle, and
+    (with ``frozen_m``) a position reading frozen at that value, ``age_s`` old."""
+    history: list[TcuOutputs] = []
+    force_n = 0.0
+    for _ in range(round(seconds / 0.001)):
+        inputs = dataclasses.replace(toy.inputs(), shift_force_actual_n=force_n)
+        if frozen_m is not None:
+            inputs = dataclasses.replace(
+                inputs, sleeve_position_m=frozen_m, sleeve_velocity_m_s=0.0, actuator_age_s=age_s
+            )
+        out = core.step(inputs, 0.001)
+        force_n = out.shift_force_request_n if out.shift_actuator_enable else 0.0
+        history.append(out)
+        toy.step(out, 0.001)
+    return history
+
+
+def test_a_position_frozen_under_force_in_disengage_is_implausible_within_its_time() -> None:
+    core, toy = started()
+    seq = core.config.sequencer
+    toy.shift_request = ShiftRequest.GEAR_2
+    history = _run_reporting_force(core, toy, 0.6, frozen_m=toy.x_m)
+    pushing = next(
+        i
+        for i, o in enumerate(history)
+        if o.phase is P.DISENGAGE
+        and abs(o.shift_force_request_n) >= seq.frozen_position_force_min_n
+    )
+    detected = next(
+        i for i, o in enumerate(history) if o.fault_code is FaultCode.POSITION_IMPLAUSIBLE
+    )
+    # the force is reported one cycle after it is commanded; then frozen_position_time_s
+    assert detected - pushing <= round(seq.frozen_position_time_s / 0.001) + 2
+    after = history[detected:]
+    assert all(o.phase in (P.SAFE_NEUTRAL, P.FAULT_LATCHED) for o in after)
+    # no closed-loop force on the distrusted reading, motor off
+    assert all(o.shift_force_request_n == 0.0 for o in after[1:])
+    assert all(o.motor_mode is MotorMode.OFF for o in after)
+
+
+def test_held_position_values_without_new_frames_are_not_taken_for_a_frozen_sensor() -> None:
+    # the same frozen reading, but no new SAC_Status frame arrives (age 5 ms): lost frames are
+    # left to the RX timeout, not counted as evidence of a frozen sensor
+    core, toy = started()
+    toy.shift_request = ShiftRequest.GEAR_2
+    history = _run_reporting_force(core, toy, 0.6, frozen_m=toy.x_m, age_s=0.005)
+    assert all(o.fault_code is not FaultCode.POSITION_IMPLAUSIBLE for o in history)
+    assert history[-1].fault_code is FaultCode.DISENGAGE_TIMEOUT
+
+
+@pytest.mark.parametrize("strategy", ["constant", "pi-position", "dual-pi", "fuzzy-dual-pi"])
+def test_a_moving_sleeve_under_force_is_not_taken_for_a_frozen_sensor(strategy: str) -> None:
+    core, toy = started(TcuConfig(strategy=StrategyConfig(engage=strategy)))
+    toy.shift_request = ShiftRequest.GEAR_2
+    up = _run_reporting_force(core, toy, 1.0, frozen_m=None)
+    assert phases(up) == FULL_SHIFT[1:]
+    assert all(o.fault_code is not FaultCode.POSITION_IMPLAUSIBLE for o in up)
