@@ -174,6 +174,20 @@ class SequencerConfig(_Section):
     frozen_position_force_min_n: float = _num(150.0, 1.0, 10000.0, "N")
     frozen_position_tolerance_m: float = _num(3e-6, 0.0, 0.001, "m")
     frozen_position_time_s: float = _num(0.003, 0.001, 1.0, "s")
+    # SAC_Status reporting more force than was commanded shows an older state than the
+    # commands (frames delayed) or an actuator pushing on its own: its position is not
+    # trusted. Model: the commanded force through a first-order lag of actuator_lag_s; the
+    # reported |force| may exceed the model's largest |value| over the last force_envelope_s
+    # (transport, jitter, delays the loop tolerates) by force_excess_tolerance_n, in fresh
+    # frames for force_excess_time_s at most. Less force than commanded (a weak or jammed
+    # actuator) is left to the phase timeouts.
+    actuator_lag_s: float = _num(0.003, 0.0, 0.1, "s")
+    force_envelope_s: float = _num(0.006, 0.001, 0.1, "s")
+    force_excess_tolerance_n: float = _num(80.0, 1.0, 10000.0, "N")
+    force_excess_time_s: float = _num(0.002, 0.001, 1.0, "s")
+    # after SAC_Status was invalid (RX timeout, errors), no closed-loop force until its frames
+    # have been valid this long: the reported force must first show that they are current
+    actuator_resume_hold_s: float = _num(0.005, 0.0, 1.0, "s")
     # the sleeve must stay beyond the engaged threshold this long before torque comes back
     # (a sleeve that bounces off the end stop is not engaged yet)
     engaged_hold_s: float = _num(0.005, 0.0, 0.1, "s")

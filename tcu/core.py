@@ -83,6 +83,7 @@ class TcuCore:
         self.force_sanity_n = 10.0 * cfg.limits.shift_force_max_n
         self.torque_sanity_nm = 10.0 * cfg.limits.motor_torque_max_nm
         self.torque_command_nm = 0.0
+        self.force_command_n = 0.0  # last cycle's guarded shift force (0 when disabled)
         self.last_vcu_request = ShiftRequest.NONE
         self.seen_entries = -1
         self.internal_error_count = 0
@@ -175,7 +176,9 @@ class TcuCore:
         else:
             torque_goal_nm = 0.0
 
-        phase = seq.step(inputs, valid, self.torque_command_nm, torque_goal_nm, dt_s)
+        phase = seq.step(
+            inputs, valid, self.torque_command_nm, torque_goal_nm, dt_s, self.force_command_n
+        )
         if seq.phase_entries != self.seen_entries:
             self.seen_entries = seq.phase_entries
             self._on_phase_entry(phase, inputs, valid)
@@ -190,7 +193,10 @@ class TcuCore:
         # --- shift force (never closed-loop on a position that is out of the travel or whose
         # sensor was found implausible: the detents hold the sleeve better than a wrong loop)
         position_usable = (
-            abs(position_m) <= self.config.geometry.travel_max_m and not seq.position_distrusted
+            abs(position_m) <= self.config.geometry.travel_max_m
+            and not seq.position_distrusted
+            # just back after a break: the frames must first show they are current
+            and not seq.actuator_resuming
         )
         if valid.actuator and position_usable:
             if phase is P.ENGAGE or phase is P.TORQUE_RESTORE:
@@ -244,6 +250,9 @@ class TcuCore:
             # keep the ramp state equal to what is actually commanded
             self.torque_command_nm = guarded.motor_torque_request_nm
 
+        self.force_command_n = (
+            guarded.shift_force_request_n if guarded.shift_actuator_enable else 0.0
+        )
         if valid.actuator:
             g = self.config.geometry
             current_gear = gear_from_position(position_m, g.engaged_threshold_m, g.neutral_window_m)

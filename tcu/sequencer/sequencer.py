@@ -12,6 +12,7 @@ through, so a shift request still gets its answer (rejected) while an input is i
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 from tcu.config import TcuConfig
@@ -113,6 +114,13 @@ class Sequencer:
         # frozen position under force (see _position_frozen_under_force)
         self.frozen_s = 0.0
         self._frozen_reference_m: float | None = None
+        # modelled actuator force (see _more_force_than_commanded) and its recent |values|
+        self.force_model_n = 0.0
+        self._force_history: deque[tuple[float, float]] = deque()
+        self._force_clock_s = 0.0
+        self.force_excess_s = 0.0
+        # time SAC_Status has been valid without a break (s), for the resume hold
+        self.actuator_valid_s = 0.0
         self.speed_jumped = False
         self._last_output_speed_rad_s: float | None = None
         self.last_events: list[Event] = []
@@ -158,13 +166,16 @@ class Sequencer:
         torque_command_nm: float,
         torque_goal_nm: float,
         dt_s: float,
+        force_command_n: float = 0.0,
     ) -> ShiftPhase:
         """Advance one cycle; returns the phase the cycle ends in."""
         self.phase_time_s += dt_s
         self._position_m = inputs.sleeve_position_m
         if self.transient_left_s > 0.0:
             self.transient_left_s -= dt_s
-        events = self.detect(inputs, valid, torque_command_nm, torque_goal_nm, dt_s)
+        events = self.detect(
+            inputs, valid, torque_command_nm, torque_goal_nm, dt_s, force_command_n
+        )
         self.last_events = [event for event, _ in events]
         for event, event_fault in events:
             if self.apply(event, event_fault):
@@ -178,8 +189,12 @@ class Sequencer:
         torque_command_nm: float,
         torque_goal_nm: float,
         dt_s: float,
+        force_command_n: float = 0.0,
     ) -> list[tuple[Event, FaultCode]]:
-        """Events of this cycle in priority order, each with its own fault code."""
+        """Events of this cycle in priority order, each with its own fault code.
+
+        ``force_command_n``: the shift force commanded in the previous cycle (N, 0 when the
+        actuator was disabled), for the reported-force check."""
         cfg = self.config
         g = cfg.geometry
         phase = self.phase
@@ -214,7 +229,12 @@ class Sequencer:
                 events.append((Event.PLAUSIBILITY_FAILED, implausible))
         else:
             self.implausible_s = 0.0
-        if self._position_frozen_under_force(inputs, valid, dt_s):
+        # SAC_Status contradicting the force: not debounced by plausibility_debounce_s (a loop
+        # on such a reading pushes the sleeve across neutral within it). Both checks run every
+        # cycle: they keep timers and the force model
+        frozen = self._position_frozen_under_force(inputs, valid, dt_s)
+        excess = self._more_force_than_commanded(inputs, valid, force_command_n, dt_s)
+        if frozen or excess:
             events.append((Event.PLAUSIBILITY_FAILED, FaultCode.POSITION_IMPLAUSIBLE))
 
         budget = self.budgets_s.get(phase)
@@ -392,6 +412,47 @@ class Sequencer:
             return False
         self.frozen_s += dt_s
         return self.frozen_s >= cfg.frozen_position_time_s - _TIME_EPS_S
+
+    def _more_force_than_commanded(
+        self, inputs: TcuInputs, valid: Validity, force_command_n: float, dt_s: float
+    ) -> bool:
+        """True when SAC_Status keeps reporting more force than the TCU commanded.
+
+        The commands through a first-order lag of ``sequencer.actuator_lag_s`` model the force
+        the actuator should report; its largest magnitude over ``force_envelope_s`` allows for
+        the transport. A reported |force| beyond that by ``force_excess_tolerance_n`` in fresh
+        frames for ``force_excess_time_s`` means the frame shows an older state than the
+        commands (frames delayed, e.g. replaying a push the TCU has since stopped) or an
+        actuator pushing on its own: either way its position cannot close a loop. Checked
+        outside INIT and FAULT_LATCHED (the TCU commands nothing there).
+        """
+        cfg = self.config.sequencer
+        lag_s = cfg.actuator_lag_s
+        if math.isfinite(force_command_n):
+            alpha = 1.0 if lag_s <= 0.0 else 1.0 - math.exp(-dt_s / lag_s)
+            self.force_model_n += (force_command_n - self.force_model_n) * alpha
+        self._force_clock_s += dt_s
+        history = self._force_history
+        history.append((self._force_clock_s, abs(self.force_model_n)))
+        while history[0][0] < self._force_clock_s - cfg.force_envelope_s:
+            history.popleft()
+        self.actuator_valid_s = self.actuator_valid_s + dt_s if valid.actuator else 0.0
+        if self.phase is P.INIT or self.phase is P.FAULT_LATCHED or not valid.actuator:
+            self.force_excess_s = 0.0
+            return False
+        if not inputs.actuator_age_s < dt_s:
+            return False  # no new frame: held values are the RX timeout's business
+        envelope_n = max(value for _, value in history)
+        if not abs(inputs.shift_force_actual_n) > envelope_n + cfg.force_excess_tolerance_n:
+            self.force_excess_s = 0.0
+            return False
+        self.force_excess_s += dt_s
+        return self.force_excess_s >= cfg.force_excess_time_s - _TIME_EPS_S
+
+    @property
+    def actuator_resuming(self) -> bool:
+        """SAC_Status valid again after a break for less than ``actuator_resume_hold_s``."""
+        return self.actuator_valid_s < self.config.sequencer.actuator_resume_hold_s - _TIME_EPS_S
 
     def _latch(self, code: FaultCode) -> None:
         if code in TRANSIENT_CODES:

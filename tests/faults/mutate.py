@@ -118,6 +118,18 @@ MUTANTS = (
         "return self.frozen_s >= cfg.frozen_position_time_s - _TIME_EPS_S",
         "return self.frozen_s >= 1000.0",
     ),
+    Mutant(
+        "reported_force_check_never_fires",
+        "tcu/sequencer/sequencer.py",
+        "return self.force_excess_s >= cfg.force_excess_time_s - _TIME_EPS_S",
+        "return self.force_excess_s >= 1000.0",
+    ),
+    Mutant(
+        "no_resume_hold_after_actuator_rx_break",
+        "tcu/sequencer/sequencer.py",
+        "return self.actuator_valid_s < self.config.sequencer.actuator_resume_hold_s - _TIME_EPS_S",
+        "return False",
+    ),
     # ---- the actuator side of the contract (plant_sim/nodes.py)
     Mutant(
         "actuator_keeps_force_without_commands",

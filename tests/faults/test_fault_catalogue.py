@@ -99,6 +99,13 @@ def _stuck_from_torque_reduction() -> tuple[dict[str, Any], float]:
     return faults, at_phase(P.DISENGAGE)
 
 
+def _stale_frames_distrusted(run: FaultRun) -> None:
+    """The gap is an RX timeout; the frames that follow replay the push the TCU has stopped
+    (more force reported than commanded): the position is distrusted, no closed-loop force."""
+    assert F.POSITION_IMPLAUSIBLE in run.monitor.codes_seen(), run.monitor.bus_codes
+    _latched_no_force(run)
+
+
 @dataclass(frozen=True)
 class Case:
     name: str
@@ -198,6 +205,13 @@ CASES = [
         frozenset(),
         0.0,
         _tolerated,
+    ),
+    Case(
+        "delay_long",
+        _frame("delay", P.DISENGAGE, ("SAC_Status",), delay_s=0.02, length_s=0.1),
+        frozenset({F.ACTUATOR_RX_INVALID}),
+        BUDGET_RX_1MS_S,
+        _stale_frames_distrusted,
     ),
     Case(
         "repetition",
@@ -367,16 +381,3 @@ def test_the_actuator_drops_its_force_when_tcu_commands_stop() -> None:
     assert stop_s is not None and 0.0 < stop_s - start_s <= 0.010 + 0.002
     plant_in = run.result.plant.nodes.last_inputs
     assert plant_in.shift_force_request_n == 0.0 and not plant_in.shift_actuator_enable
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="known hazard: SAC_Status delayed by more than its RX timeout is detected (timeout "
-    "at its start) but, once frames flow again, stale positions are trusted (profile 2 E2E has "
-    "no timestamp) and SAFE_NEUTRAL's loop overshoots neutral (docs/faults.md)",
-)
-def test_long_delay_is_safe() -> None:
-    faults, _ = _frame("delay", P.DISENGAGE, ("SAC_Status",), delay_s=0.02, length_s=0.1)()
-    run = run_faults(**faults)
-    assert run.monitor.codes_seen() & {F.ACTUATOR_RX_INVALID}
-    assert run.monitor.unsafe == []

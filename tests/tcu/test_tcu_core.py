@@ -351,8 +351,8 @@ def test_request_during_startup_is_held_until_in_gear() -> None:
 def _run_reporting_force(
     core: TcuCore, toy: ToyPlant, seconds: float, frozen_m: float | None, age_s: float = 0.0
 ) -> list[TcuOutputs]:
-    """Closed loop in which SAC_Status reports the commanded force of the previous cycle, and
-    (with ``frozen_m``) a position reading frozen at that value, ``age_s`` old."""
+    """Closed loop in which SAC_Status reports the commanded force through the actuator's
+    3 ms lag, and (with ``frozen_m``) a position reading frozen at that value, ``age_s`` old."""
     history: list[TcuOutputs] = []
     force_n = 0.0
     for _ in range(round(seconds / 0.001)):
@@ -362,7 +362,8 @@ def _run_reporting_force(
                 inputs, sleeve_position_m=frozen_m, sleeve_velocity_m_s=0.0, actuator_age_s=age_s
             )
         out = core.step(inputs, 0.001)
-        force_n = out.shift_force_request_n if out.shift_actuator_enable else 0.0
+        commanded_n = out.shift_force_request_n if out.shift_actuator_enable else 0.0
+        force_n += (commanded_n - force_n) * (1.0 - math.exp(-0.001 / 0.003))
         history.append(out)
         toy.step(out, 0.001)
     return history
@@ -382,8 +383,9 @@ def test_a_position_frozen_under_force_in_disengage_is_implausible_within_its_ti
     detected = next(
         i for i, o in enumerate(history) if o.fault_code is FaultCode.POSITION_IMPLAUSIBLE
     )
-    # the force is reported one cycle after it is commanded; then frozen_position_time_s
-    assert detected - pushing <= round(seq.frozen_position_time_s / 0.001) + 2
+    # the reported force reaches 150 N three cycles after 300 N are commanded (3 ms lag),
+    # then frozen_position_time_s
+    assert detected - pushing <= 3 + round(seq.frozen_position_time_s / 0.001) + 1
     after = history[detected:]
     assert all(o.phase in (P.SAFE_NEUTRAL, P.FAULT_LATCHED) for o in after)
     # no closed-loop force on the distrusted reading, motor off
@@ -408,3 +410,49 @@ def test_a_moving_sleeve_under_force_is_not_taken_for_a_frozen_sensor(strategy: 
     up = _run_reporting_force(core, toy, 1.0, frozen_m=None)
     assert phases(up) == FULL_SHIFT[1:]
     assert all(o.fault_code is not FaultCode.POSITION_IMPLAUSIBLE for o in up)
+
+
+def test_more_force_reported_than_commanded_is_implausible_and_stops_the_loop() -> None:
+    # frames replaying an older push: the actuator reports 250 N while the TCU commands
+    # nothing (in gear) or its own small loop force
+    core, toy = started()
+    seq = core.config.sequencer
+    history = []
+    for _ in range(20):
+        inputs = dataclasses.replace(toy.inputs(), shift_force_actual_n=250.0)
+        out = core.step(inputs, 0.001)
+        history.append(out)
+        toy.step(out, 0.001)
+    detected = next(
+        i for i, o in enumerate(history) if o.fault_code is FaultCode.POSITION_IMPLAUSIBLE
+    )
+    assert detected + 1 <= round(seq.force_excess_time_s / 0.001) + 1
+    assert core.sequencer.position_distrusted
+    assert history[-1].phase in (P.SAFE_NEUTRAL, P.FAULT_LATCHED)
+    assert all(o.shift_force_request_n == 0.0 for o in history[detected:])
+
+
+def test_less_force_reported_than_commanded_is_left_to_the_phase_timeout() -> None:
+    # a jammed actuator (reports 0 N, the sleeve stays put) is not a stale frame
+    core, toy = started()
+    toy.stuck = True
+    toy.shift_request = ShiftRequest.GEAR_2
+    history = run(core, toy, 0.5)  # the toy reports 0 N
+    assert any(abs(o.shift_force_request_n) > 100.0 for o in history)
+    assert all(o.fault_code is not FaultCode.POSITION_IMPLAUSIBLE for o in history)
+    assert history[-1].fault_code is FaultCode.DISENGAGE_TIMEOUT
+
+
+def test_no_closed_loop_force_until_the_actuator_frames_have_been_back_for_the_hold() -> None:
+    core, toy = started()
+    toy.shift_request = ShiftRequest.GEAR_2
+    run(core, toy, 0.2)  # into SPEED_SYNC or ENGAGE
+    # SAC_Status lost for 15 ms (RX invalid), then back
+    lost = [core.step(dataclasses.replace(toy.inputs(), actuator_valid=False), 0.001)]
+    for _ in range(14):
+        lost.append(core.step(dataclasses.replace(toy.inputs(), actuator_valid=False), 0.001))
+    assert lost[-1].phase is P.SAFE_NEUTRAL
+    back = run(core, toy, 0.05)
+    hold = round(core.config.sequencer.actuator_resume_hold_s / 0.001)
+    assert all(o.shift_force_request_n == 0.0 for o in back[: hold - 1])
+    assert any(o.shift_force_request_n != 0.0 for o in back[hold:])
