@@ -185,6 +185,16 @@ class SequencerConfig(_Section):
     force_envelope_s: float = _num(0.006, 0.001, 0.1, "s")
     force_excess_tolerance_n: float = _num(80.0, 1.0, 10000.0, "N")
     force_excess_time_s: float = _num(0.002, 0.001, 1.0, "s")
+    # a position reading must move as the reported velocity says: between two fresh frames
+    # (dt apart, +- position_step_jitter_s) it stays within what the velocities at both ends
+    # allow (impacts only slow the sleeve) plus position_step_accel_max_m_s2 (the push alone:
+    # 300 N on 1.2 kg is 250 m/s^2) and position_step_tolerance_m; a step beyond (an offset
+    # that appears, noise, a glitch) is POSITION_IMPLAUSIBLE. Needs SleeveVelocity measured
+    # independently of SleevePosition (e.g. from the actuator's motor); a huge acceleration
+    # disables it
+    position_step_accel_max_m_s2: float = _num(400.0, 1.0, 1e9, "m/s²")
+    position_step_jitter_s: float = _num(0.0005, 0.0, 0.01, "s")
+    position_step_tolerance_m: float = _num(2e-5, 0.0, 0.01, "m")
     # after SAC_Status was invalid (RX timeout, errors), no closed-loop force until its frames
     # have been valid this long: the reported force must first show that they are current
     actuator_resume_hold_s: float = _num(0.005, 0.0, 1.0, "s")
@@ -307,6 +317,15 @@ class GuardConfig(_Section):
     SECTION: ClassVar[str] = "guard"
     # no force towards a not-yet-engaged gear while |dw| of that gear exceeds this
     engage_speed_difference_max_rad_s: float = _num(60.0 * RPM_TO_RAD_S, 0.01, 200.0, "rad/s")
+    # dw is extrapolated from its last two samples over the sample age plus one cycle, at most
+    # this far (TSM/INV arrive every 5 ms; a longer horizon clips a ringing dw at the start of
+    # ENGAGE often enough to change marginal spring engagements, docs/faults.md)
+    dw_prediction_max_s: float = _num(0.003, 0.0, 0.1, "s")
+    # outside DISENGAGE a push out of the other gear's side may not carry the sleeve across
+    # neutral: coast prediction with a sleeve lighter and a coast longer than the shipped
+    # plant's (1.4 kg; m/c = 13 ms)
+    sleeve_mass_kg: float = _num(1.2, 0.01, 100.0, "kg")
+    coast_time_s: float = _num(0.015, 0.0, 1.0, "s")
 
 
 @dataclass(frozen=True, slots=True)

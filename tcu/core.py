@@ -244,6 +244,8 @@ class TcuCore:
             mode,
             self.torque_command_nm,
             speed_request_rad_s,
+            velocity_m_s,
+            dt_s,
         )
         if guarded.limited:
             seq.show_transient(FaultCode.GUARD_LIMITED)
@@ -253,7 +255,11 @@ class TcuCore:
         self.force_command_n = (
             guarded.shift_force_request_n if guarded.shift_actuator_enable else 0.0
         )
-        if valid.actuator:
+        if phase in _TORQUE_PHASES:
+            # the gear the TCU drives through; the sequencer's debounced plausibility checks
+            # hold it against the position and the speeds (a noisy reading is not a new gear)
+            current_gear = seq.engaged_gear
+        elif valid.actuator:
             g = self.config.geometry
             current_gear = gear_from_position(position_m, g.engaged_threshold_m, g.neutral_window_m)
         else:

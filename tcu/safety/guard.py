@@ -8,7 +8,19 @@ rule. Rules (x = sleeve position, s = +1 for gear 2 / -1 for gear 1, F = shift f
    means F = 0. |F| ≤ limits.shift_force_max_n.
 2. No engagement force: F·s > 0 while the sleeve is at or past neutral towards gear s
    (x·s > -neutral_window) but not yet engaged there (x·s < engaged_threshold) is only allowed
-   when |dw_s| ≤ guard.engage_speed_difference_max_rad_s with valid speeds; otherwise F = 0.
+   when gear s is synchronous: valid speeds, and both the measured |dw_s| and its prediction
+   within guard.engage_speed_difference_max_rad_s; otherwise F = 0. The prediction
+   extrapolates dw_s from its last two samples over the sample's age plus one cycle (at most
+   guard.dw_prediction_max_s; not through zero): TSM_Speeds and INV_Status arrive every 5 ms,
+   and a sleeve on a tooth top reaches the dogs within one sample.
+   From the other side (x·s ≤ -neutral_window) a push towards an unsynchronised gear s is
+   the disengagement's job in DISENGAGE (its loop brakes the sleeve at neutral). In every
+   other phase it is limited to what still lets the sleeve coast to rest inside the neutral
+   window: x·s + (max(0, v·s) + |F|·dt/m)·coast_time ≤ neutral_window (guard.sleeve_mass_kg
+   and guard.coast_time_s on the safe side: a light sleeve, a long coast); a larger force is
+   clipped to that limit. Without it, an engagement towards a gear the motor failed to
+   synchronise, or a move to neutral, pushes the sleeve from just beyond neutral across into
+   that gear's synchronizer.
 3. Motor torque within the phase's limit: motor_torque_max_nm in IN_GEAR, TORQUE_REDUCTION and
    TORQUE_RESTORE, speed_sync.torque_limit_nm in SPEED_SYNC, zero elsewhere. Where the limit
    is zero the mode is forced to OFF. SPEED mode only in SPEED_SYNC; speed request within
@@ -57,7 +69,72 @@ class OutputGuard:
         for phase in (P.IN_GEAR, P.TORQUE_REDUCTION, P.TORQUE_RESTORE):
             self.torque_limit_nm[phase] = torque_max
         self.torque_limit_nm[P.SPEED_SYNC] = config.speed_sync.torque_limit_nm
+        self.sleeve_mass_kg = config.guard.sleeve_mass_kg
+        self.coast_time_s = config.guard.coast_time_s
+        self.actuator_lag_s = config.sequencer.actuator_lag_s
+        self.dw_prediction_max_s = config.guard.dw_prediction_max_s
         self.limited_count = 0
+        # per gear (+1: gear 2, -1: gear 1): last dw sample, its rate (rad/s^2), its age (s)
+        self._dw_last: dict[float, float] = {}
+        self._dw_rate: dict[float, float] = {1.0: 0.0, -1.0: 0.0}
+        self._dw_age_s: dict[float, float] = {1.0: 0.0, -1.0: 0.0}
+
+    def observe_speeds(
+        self, motor_speed_rad_s: float, output_shaft_speed_rad_s: float, valid: bool, dt_s: float
+    ) -> None:
+        """Track each gear's dw samples (a changed value is a new sample) for the prediction."""
+        for direction, ratio in ((1.0, self.gear2_ratio), (-1.0, self.gear1_ratio)):
+            dw = motor_speed_rad_s / ratio - output_shaft_speed_rad_s if valid else math.nan
+            if not math.isfinite(dw):
+                self._dw_last.pop(direction, None)
+                self._dw_rate[direction] = 0.0
+                self._dw_age_s[direction] = 0.0
+                continue
+            last = self._dw_last.get(direction)
+            age_s = self._dw_age_s[direction] + dt_s
+            if last is None:
+                self._dw_rate[direction] = 0.0
+                age_s = 0.0
+            elif dw != last:
+                self._dw_rate[direction] = (dw - last) / age_s
+                age_s = 0.0
+            self._dw_last[direction] = dw
+            self._dw_age_s[direction] = age_s
+
+    def predicted_dw_rad_s(self, direction: float, dw: float, dt_s: float) -> float:
+        """dw of gear ``direction`` extrapolated to the next cycle from its last two samples."""
+        age_s = self._dw_age_s[direction]
+        if age_s > self.dw_prediction_max_s:
+            return dw  # no new sample for that long: the rate is stale (RX timeouts cover it)
+        predicted = dw + self._dw_rate[direction] * min(age_s + dt_s, self.dw_prediction_max_s)
+        # a dw converging on synchronism is not extrapolated through it to the other sign
+        return 0.0 if predicted * dw <= 0.0 else predicted
+
+    def push_from_other_side_max_n(
+        self, direction: float, position_m: float, velocity_m_s: float, dt_s: float
+    ) -> float:
+        """Largest push (N) towards gear ``direction`` from the other side of neutral after
+        which the sleeve still coasts to rest inside the neutral window (rule 2).
+
+        The sleeve may move towards the gear at most at ``room / coast_time`` (room: distance
+        to the far edge of the neutral window). A push adds |F|·(dt + lag)/m to that speed
+        (the actuator's force lag keeps it acting after the command drops); a sleeve still
+        moving away first has its momentum removed within the cycle (|F|·dt/m), which is why
+        braking it is not limited."""
+        if not math.isfinite(velocity_m_s) or not dt_s > 0.0:
+            return 0.0  # unknown motion: no push towards an unsynchronised gear
+        if self.coast_time_s <= 0.0:
+            return math.inf
+        room_m = self.neutral_window_m - position_m * direction
+        if not room_m > 0.0:
+            return 0.0
+        speed_allowed_m_s = room_m / self.coast_time_s
+        towards_m_s = velocity_m_s * direction
+        m = self.sleeve_mass_kg
+        push_n = speed_allowed_m_s * m / (dt_s + self.actuator_lag_s)
+        if towards_m_s >= 0.0:
+            return max(0.0, push_n - towards_m_s * m / (dt_s + self.actuator_lag_s))
+        return push_n - towards_m_s * m / dt_s
 
     def engagement_allowed(
         self,
@@ -66,16 +143,38 @@ class OutputGuard:
         motor_speed_rad_s: float,
         output_shaft_speed_rad_s: float,
         speeds_valid: bool,
+        dt_s: float = 0.0,
+        predict: bool = True,
     ) -> bool:
-        """May a force push towards gear (direction +1: gear 2, -1: gear 1) now?"""
+        """May a force push towards gear (direction +1: gear 2, -1: gear 1) now?
+
+        True on the other side of neutral too; how hard it may push from there outside
+        DISENGAGE is :meth:`push_from_other_side_max_n`."""
         along_m = position_m * direction
         if along_m <= -self.neutral_window_m or along_m >= self.engaged_threshold_m:
             return True  # still on the other side (disengaging) or already engaged
+        return self.synchronous(
+            direction, motor_speed_rad_s, output_shaft_speed_rad_s, speeds_valid, dt_s, predict
+        )
+
+    def synchronous(
+        self,
+        direction: float,
+        motor_speed_rad_s: float,
+        output_shaft_speed_rad_s: float,
+        speeds_valid: bool,
+        dt_s: float = 0.0,
+        predict: bool = True,
+    ) -> bool:
+        """|dw| of gear ``direction`` known, and measured (and with ``predict`` its
+        prediction) within the limit."""
         if not speeds_valid:
             return False
         ratio = self.gear2_ratio if direction > 0.0 else self.gear1_ratio
         dw = motor_speed_rad_s / ratio - output_shaft_speed_rad_s
-        return abs(dw) <= self.engage_dw_max_rad_s  # False for NaN
+        predicted = self.predicted_dw_rad_s(direction, dw, dt_s) if predict else dw
+        limit = self.engage_dw_max_rad_s
+        return abs(dw) <= limit and abs(predicted) <= limit  # False for NaN
 
     def check(
         self,
@@ -90,8 +189,14 @@ class OutputGuard:
         mode: MotorMode,
         torque_nm: float,
         speed_rad_s: float,
+        velocity_m_s: float = 0.0,
+        dt_s: float = 0.001,
     ) -> GuardedCommand:
-        """Return the command with every rule applied (never raises)."""
+        """Return the command with every rule applied (never raises).
+
+        Call once per cycle (``dt_s`` apart): it also takes this cycle's speed samples for the
+        dw prediction. ``velocity_m_s``: the measured sleeve velocity (+ towards gear 2)."""
+        self.observe_speeds(motor_speed_rad_s, output_shaft_speed_rad_s, speeds_valid, dt_s)
         limited = False
         # --- actuator
         if enable and (phase is P.INIT or phase is P.FAULT_LATCHED):
@@ -111,11 +216,33 @@ class OutputGuard:
             limited = True
         if force_n != 0.0:
             direction = 1.0 if force_n > 0.0 else -1.0
+            # in DISENGAGE a force towards the old gear brakes the sleeve leaving it, while
+            # that gear's speeds ring: judged on the measured dw, not extrapolated
+            leaving = phase is P.DISENGAGE
             if not self.engagement_allowed(
-                direction, position_m, motor_speed_rad_s, output_shaft_speed_rad_s, speeds_valid
+                direction,
+                position_m,
+                motor_speed_rad_s,
+                output_shaft_speed_rad_s,
+                speeds_valid,
+                dt_s,
+                predict=not leaving,
             ):
                 force_n = 0.0
                 limited = True
+            elif (
+                not leaving
+                and position_m * direction <= -self.neutral_window_m
+                and not self.synchronous(
+                    direction, motor_speed_rad_s, output_shaft_speed_rad_s, speeds_valid, dt_s
+                )
+            ):
+                push_max_n = self.push_from_other_side_max_n(
+                    direction, position_m, velocity_m_s, dt_s
+                )
+                if abs(force_n) > push_max_n:
+                    force_n = math.copysign(push_max_n, force_n)
+                    limited = True
         # --- motor
         torque_limit = self.torque_limit_nm[phase]
         if not math.isfinite(torque_nm):

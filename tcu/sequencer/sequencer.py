@@ -119,6 +119,9 @@ class Sequencer:
         self._force_history: deque[tuple[float, float]] = deque()
         self._force_clock_s = 0.0
         self.force_excess_s = 0.0
+        # last fresh (position, velocity) and the time since it, for the step check
+        self._last_reading: tuple[float, float] | None = None
+        self._since_reading_s = 0.0
         # time SAC_Status has been valid without a break (s), for the resume hold
         self.actuator_valid_s = 0.0
         self.speed_jumped = False
@@ -234,7 +237,8 @@ class Sequencer:
         # cycle: they keep timers and the force model
         frozen = self._position_frozen_under_force(inputs, valid, dt_s)
         excess = self._more_force_than_commanded(inputs, valid, force_command_n, dt_s)
-        if frozen or excess:
+        jumped = self._position_step_implausible(inputs, valid, dt_s)
+        if frozen or excess or jumped:
             events.append((Event.PLAUSIBILITY_FAILED, FaultCode.POSITION_IMPLAUSIBLE))
 
         budget = self.budgets_s.get(phase)
@@ -448,6 +452,45 @@ class Sequencer:
             return False
         self.force_excess_s += dt_s
         return self.force_excess_s >= cfg.force_excess_time_s - _TIME_EPS_S
+
+    def _position_step_implausible(self, inputs: TcuInputs, valid: Validity, dt_s: float) -> bool:
+        """True when the position moved between two fresh frames by more than the reported
+        velocities allow.
+
+        With v0, v1 the velocities of the two frames and T the time between them (+-
+        ``position_step_jitter_s``), the sleeve moved by at least min(v0, v1)·T and at most
+        max(v0, v1)·T (an impact only slows it), give or take ``a·T²/2`` of the push alone
+        (``position_step_accel_max_m_s2``) and ``position_step_tolerance_m``. Outside INIT
+        and FAULT_LATCHED; restarts after a break or once the position is distrusted.
+        """
+        cfg = self.config.sequencer
+        if (
+            self.phase is P.INIT
+            or self.phase is P.FAULT_LATCHED
+            or not valid.actuator
+            or self.position_distrusted
+        ):
+            self._last_reading = None
+            return False
+        self._since_reading_s += dt_s
+        if not inputs.actuator_age_s < dt_s:
+            return False
+        x1, v1 = inputs.sleeve_position_m, inputs.sleeve_velocity_m_s
+        last, elapsed_s = self._last_reading, self._since_reading_s
+        self._last_reading = (x1, v1)
+        self._since_reading_s = 0.0
+        if last is None:
+            return False
+        x0, v0 = last
+        t_short_s = max(0.0, elapsed_s - cfg.position_step_jitter_s)
+        t_long_s = elapsed_s + cfg.position_step_jitter_s
+        slack_m = cfg.position_step_accel_max_m_s2 * t_long_s**2 / 2.0 + (
+            cfg.position_step_tolerance_m
+        )
+        v_low, v_high = min(v0, v1), max(v0, v1)
+        low_m = min(v_low * t_short_s, v_low * t_long_s) - slack_m
+        high_m = max(v_high * t_short_s, v_high * t_long_s) + slack_m
+        return not low_m <= x1 - x0 <= high_m  # also NaN
 
     @property
     def actuator_resuming(self) -> bool:

@@ -59,6 +59,7 @@ FRAME_KINDS = (
     "bus_off",
 )
 PLANT_KINDS = (
+    "position_stuck",
     "position_offset",
     "position_noise",
     "position_out_of_range",
@@ -69,8 +70,6 @@ PLANT_KINDS = (
     "em_torque_frozen",
     "em_no_response",
 )
-# Left out of the random draw: the two known hazards of docs/faults.md (position stuck,
-# delay beyond the RX timeout); the soak draws delays below the timeout.
 
 
 class _Done(Exception):
@@ -121,7 +120,8 @@ def _random_fault(rng: random.Random) -> tuple[str, dict[str, Any]]:
             }
         options: dict[str, Any] = {}
         if kind == "delay":
-            options["delay_s"] = rng.uniform(0.001, 0.008)  # below the 1 ms messages' timeout
+            # below and beyond the 1 ms messages' RX timeout (10 ms)
+            options["delay_s"] = rng.uniform(0.001, 0.025)
         if kind == "drop":
             options["max_frames"] = rng.randint(1, 40)
         if kind == "wrong_dlc":

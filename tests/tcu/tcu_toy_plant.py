@@ -86,7 +86,9 @@ class ToyPlant:
         for gear, sign in ((2, 1.0), (1, -1.0)):
             along = self.x_m * sign
             dw = self.motor_speed_rad_s / self.ratio(gear) - self.output_speed_rad_s
-            if 0.001 < along < 0.006 and (abs(dw) > self.block_dw_rad_s or self.block_always):
+            approaching = self.v_m_s * sign > 0.0  # a sleeve leaving that gear is not blocked
+            blocked = abs(dw) > self.block_dw_rad_s or self.block_always
+            if 0.001 < along < 0.006 and approaching and blocked:
                 self.x_m = 0.001 * sign
                 self.v_m_s = 0.0
             if along >= 0.006 and not self.engaged:

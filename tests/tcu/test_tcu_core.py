@@ -8,7 +8,7 @@ import math
 import pytest
 from tcu_toy_plant import ToyPlant, run
 
-from tcu.config import SpeedSyncConfig, StrategyConfig, TcuConfig
+from tcu.config import SequencerConfig, SpeedSyncConfig, StrategyConfig, TcuConfig
 from tcu.core import TcuCore
 from tcu.types import (
     ActuatorState,
@@ -244,8 +244,13 @@ def test_request_with_an_invalid_input_is_rejected() -> None:
     assert phases(run(core, toy, 0.2)) == [P.IN_GEAR]
 
 
+def _without_step_check() -> TcuConfig:
+    """The debounced checks alone: a teleported toy sleeve is also a position step."""
+    return TcuConfig(sequencer=SequencerConfig(position_step_accel_max_m_s2=1e9))
+
+
 def test_sleeve_popping_out_of_gear_goes_safe_neutral() -> None:
-    core, toy = started()
+    core, toy = started(_without_step_check())
     toy.x_m = -0.004
     history = run(core, toy, 0.1)
     assert P.SAFE_NEUTRAL in phases(history)
@@ -456,3 +461,43 @@ def test_no_closed_loop_force_until_the_actuator_frames_have_been_back_for_the_h
     hold = round(core.config.sequencer.actuator_resume_hold_s / 0.001)
     assert all(o.shift_force_request_n == 0.0 for o in back[: hold - 1])
     assert any(o.shift_force_request_n != 0.0 for o in back[hold:])
+
+
+def test_current_gear_in_gear_is_the_engaged_gear_not_each_noisy_reading() -> None:
+    core, toy = started(_without_step_check())
+    # 5 ms of readings short of the engaged threshold (below the plausibility debounce)
+    for _ in range(5):
+        inputs = dataclasses.replace(toy.inputs(), sleeve_position_m=-0.009)
+        out = core.step(inputs, 0.001)
+        assert out.phase is P.IN_GEAR and out.current_gear is Gear.GEAR_1
+    # held there beyond the debounce: the sequencer no longer believes it (SAFE_NEUTRAL)
+    for _ in range(30):
+        out = core.step(dataclasses.replace(toy.inputs(), sleeve_position_m=-0.009), 0.001)
+    assert out.phase is P.SAFE_NEUTRAL and out.current_gear is not Gear.GEAR_1
+
+
+@pytest.mark.parametrize("step_m", [0.0006, -0.0006, 0.003])
+def test_a_position_step_the_velocity_does_not_explain_is_implausible_at_once(
+    step_m: float,
+) -> None:
+    # in gear at rest: an offset appearing in the reading (0.6 mm is below every window)
+    core, toy = started()
+    base = toy.inputs()
+    out = core.step(dataclasses.replace(base, sleeve_position_m=base.sleeve_position_m), 0.001)
+    out = core.step(
+        dataclasses.replace(base, sleeve_position_m=base.sleeve_position_m + step_m), 0.001
+    )
+    assert out.fault_code is FaultCode.POSITION_IMPLAUSIBLE and out.phase is P.SAFE_NEUTRAL
+    assert core.sequencer.position_distrusted and out.shift_force_request_n == 0.0
+
+
+def test_a_position_step_the_velocity_explains_is_not_implausible() -> None:
+    # 0.7 mm in one cycle at 0.7 m/s (a sleeve in flight), then an end-stop impact from
+    # 0.7 m/s to rest within the cycle (4 ms: shorter than the debounced in-gear checks)
+    core, toy = started()
+    base = toy.inputs()
+    for x_m, v_m_s in ((-0.0097, 0.7), (-0.0090, 0.7), (-0.0087, 0.0), (-0.0087, 0.0)):
+        out = core.step(
+            dataclasses.replace(base, sleeve_position_m=x_m, sleeve_velocity_m_s=v_m_s), 0.001
+        )
+    assert out.fault_code is FaultCode.NONE and not core.sequencer.position_distrusted

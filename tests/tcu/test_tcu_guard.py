@@ -41,7 +41,8 @@ def test_engagement_force_needs_a_small_speed_difference() -> None:
 def test_force_allowed_when_disengaging_or_already_engaged() -> None:
     guard = OutputGuard(TcuConfig())
     # leaving gear 1 towards neutral pushes in the gear-2 direction: allowed before neutral
-    assert check(guard, x=-0.006, force_n=150.0, speeds=UNSYNCED).shift_force_request_n == 150.0
+    leaving = check(guard, phase=P.DISENGAGE, x=-0.006, force_n=300.0, speeds=UNSYNCED)
+    assert leaving.shift_force_request_n == 300.0
     # in gear 2 already: holding / pushing to full depth is allowed
     assert check(guard, x=0.0098, force_n=150.0, speeds=UNSYNCED).shift_force_request_n == 150.0
     assert guard.limited_count == 0
@@ -94,3 +95,51 @@ def test_clean_commands_pass_unchanged() -> None:
     out = check(guard, phase=P.IN_GEAR, x=-0.0085, mode=MotorMode.TORQUE, torque_nm=120.0)
     assert out == (True, 0.0, MotorMode.TORQUE, 120.0, 0.0, False)
     assert guard.limited_count == 0
+
+
+def test_outside_disengage_a_push_from_the_other_side_must_let_the_sleeve_stop_in_neutral() -> None:
+    guard = OutputGuard(TcuConfig())
+    g = TcuConfig().guard
+    lag_s = TcuConfig().sequencer.actuator_lag_s
+    for phase in (P.ENGAGE, P.SAFE_NEUTRAL):
+        # at rest 6 mm on the gear-1 side, gear 2 unsynchronised: the push may give the sleeve
+        # at most the speed that coasts it to the window's far edge
+        room_m = TcuConfig().geometry.neutral_window_m + 0.006
+        expected_n = room_m / g.coast_time_s * g.sleeve_mass_kg / (0.001 + lag_s)
+        out = check(guard, phase=phase, x=-0.006, force_n=300.0, speeds=UNSYNCED)
+        assert out.limited and out.shift_force_request_n == pytest.approx(expected_n)
+        # already moving towards gear 2 faster than that: no push at all
+        fast = check(
+            guard, phase=phase, x=-0.0011, velocity_m_s=0.2, force_n=300.0, speeds=UNSYNCED
+        )
+        assert fast.shift_force_request_n == 0.0
+        # towards a synchronised gear 2 the same push is not limited
+        synced = check(guard, phase=phase, x=-0.0011, velocity_m_s=0.2, force_n=300.0)
+        assert synced.shift_force_request_n == 300.0
+
+
+def test_braking_a_sleeve_that_moves_away_is_not_limited() -> None:
+    guard = OutputGuard(TcuConfig())
+    # engaging gear 2 (synchronised), the loop brakes the approaching sleeve with a force in
+    # the gear-1 direction; gear 1 is far from synchronous (dw(gear 1) = -25 rad/s)
+    out = check(guard, phase=P.ENGAGE, x=0.0026, velocity_m_s=0.7, force_n=-300.0)
+    assert out.shift_force_request_n == -300.0 and not out.limited
+
+
+def test_engagement_needs_the_predicted_speed_difference_within_the_limit_too() -> None:
+    limit = TcuConfig().guard.engage_speed_difference_max_rad_s
+    output = 50.0
+    rising = (4.0, limit - 0.3)  # two samples 5 ms apart: 400+ rad/s^2 towards the limit
+    for phase, allowed in ((P.ENGAGE, False), (P.DISENGAGE, True)):
+        guard = OutputGuard(TcuConfig())
+        for dw in (rising[0],) * 5 + (rising[1],):
+            out = check(
+                guard, phase=phase, x=0.002, force_n=200.0, speeds=((output + dw) * 1.2, output)
+            )
+        # measured within the limit, predicted one cycle on beyond it
+        assert (out.shift_force_request_n == 200.0) is allowed
+    # a dw converging on zero is not extrapolated through it
+    guard = OutputGuard(TcuConfig())
+    for dw in (5.0,) * 5 + (0.5,):
+        out = check(guard, x=0.002, force_n=200.0, speeds=((output + dw) * 1.2, output))
+    assert out.shift_force_request_n == 200.0
