@@ -167,13 +167,18 @@ class SequencerConfig(_Section):
     # engagement attempts after the first (back off to neutral, re-sync, engage again)
     engage_retries: int = _num(1, 0, 10, "")
     plausibility_debounce_s: float = _num(0.02, 0.0, 1.0, "s")
-    # a sleeve pushed with at least this reported force in DISENGAGE or SAFE_NEUTRAL whose
-    # fresh position readings stay within the tolerance for the time is not moving as the
-    # force says: the position sensor is frozen (not debounced further; a free sleeve moves
-    # about 30 um in the first 3 ms at 150-280 N, measured)
-    frozen_position_force_min_n: float = _num(150.0, 1.0, 10000.0, "N")
+    # in DISENGAGE and SAFE_NEUTRAL a sleeve pushed with at least frozen_position_force_min_n
+    # of reported force moves: fresh position readings that stay within the tolerance while
+    # the reported force adds up to the impulse are a frozen sensor (not debounced further).
+    # Short of the end stop the sleeve is free (60 N move it 20 um in 1 ms); breaking away
+    # from the end stop is slow: nominal pushes there move it 3 um after 0.6 N*s (measured)
+    frozen_position_force_min_n: float = _num(60.0, 1.0, 10000.0, "N")
     frozen_position_tolerance_m: float = _num(3e-6, 0.0, 0.001, "m")
-    frozen_position_time_s: float = _num(0.003, 0.001, 1.0, "s")
+    # ... with the reported velocity within this too, in two fresh frames at least (a sleeve
+    # turning round under a braking force stands still for one frame at most)
+    frozen_position_velocity_max_m_s: float = _num(0.005, 0.0, 1.0, "m/s")
+    frozen_position_impulse_free_n_s: float = _num(0.15, 0.001, 100.0, "N·s")
+    frozen_position_impulse_end_stop_n_s: float = _num(1.5, 0.001, 100.0, "N·s")
     # SAC_Status reporting more force than was commanded shows an older state than the
     # commands (frames delayed) or an actuator pushing on its own: its position is not
     # trusted. Model: the commanded force through a first-order lag of actuator_lag_s; the
@@ -198,6 +203,9 @@ class SequencerConfig(_Section):
     # after SAC_Status was invalid (RX timeout, errors), no closed-loop force until its frames
     # have been valid this long: the reported force must first show that they are current
     actuator_resume_hold_s: float = _num(0.005, 0.0, 1.0, "s")
+    # no closed-loop force on a position older than this (s; SAC_Status comes every 1 ms):
+    # frames held up behind a delayed one leave the loop blind well inside the RX timeout
+    position_max_age_s: float = _num(0.003, 0.0, 1.0, "s")
     # the sleeve must stay beyond the engaged threshold this long before torque comes back
     # (a sleeve that bounces off the end stop is not engaged yet)
     engaged_hold_s: float = _num(0.005, 0.0, 0.1, "s")

@@ -197,6 +197,8 @@ class TcuCore:
             and not seq.position_distrusted
             # just back after a break: the frames must first show they are current
             and not seq.actuator_resuming
+            # a loop on a reading this old is blind (frames held up behind a delayed one)
+            and inputs.actuator_age_s <= self.config.sequencer.position_max_age_s
         )
         if valid.actuator and position_usable:
             if phase is P.ENGAGE or phase is P.TORQUE_RESTORE:

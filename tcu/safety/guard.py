@@ -39,6 +39,8 @@ from tcu.config import TcuConfig
 from tcu.types import MotorMode, ShiftPhase
 
 P = ShiftPhase
+_DW_RATE_STALE_S = 0.012
+"""A dw rate older than this (two 5 ms TSM/INV samples missed) is not extrapolated."""
 
 
 class GuardedCommand(NamedTuple):
@@ -104,8 +106,8 @@ class OutputGuard:
     def predicted_dw_rad_s(self, direction: float, dw: float, dt_s: float) -> float:
         """dw of gear ``direction`` extrapolated to the next cycle from its last two samples."""
         age_s = self._dw_age_s[direction]
-        if age_s > self.dw_prediction_max_s:
-            return dw  # no new sample for that long: the rate is stale (RX timeouts cover it)
+        if age_s > _DW_RATE_STALE_S:
+            return dw  # samples missing: the rate is stale (the RX timeouts cover the loss)
         predicted = dw + self._dw_rate[direction] * min(age_s + dt_s, self.dw_prediction_max_s)
         # a dw converging on synchronism is not extrapolated through it to the other sign
         return 0.0 if predicted * dw <= 0.0 else predicted

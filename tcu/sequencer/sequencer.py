@@ -112,7 +112,8 @@ class Sequencer:
         self.engaged_hold_s = 0.0
         self.implausible_s = 0.0
         # frozen position under force (see _position_frozen_under_force)
-        self.frozen_s = 0.0
+        self.frozen_impulse_n_s = 0.0
+        self.frozen_frames = 0
         self._frozen_reference_m: float | None = None
         # modelled actuator force (see _more_force_than_commanded) and its recent |values|
         self.force_model_n = 0.0
@@ -385,37 +386,49 @@ class Sequencer:
         return FaultCode.NONE
 
     def _position_frozen_under_force(self, inputs: TcuInputs, valid: Validity, dt_s: float) -> bool:
-        """True when the sleeve is pushed hard but its position reading does not move.
+        """True when the sleeve is pushed but its position reading does not move.
 
-        In DISENGAGE and SAFE_NEUTRAL nothing holds the sleeve against
-        ``sequencer.frozen_position_force_min_n`` of reported force: fresh readings that stay
-        within ``frozen_position_tolerance_m`` of each other for ``frozen_position_time_s``
-        mean a frozen sensor, and a loop on a frozen reading pushes the sleeve across neutral
-        into the other gear. Only fresh SAC_Status frames count (``actuator_age_s`` < dt), so
-        lost frames (held values) are left to the RX timeout. Not in ENGAGE, where a blocker
-        legitimately holds the sleeve still.
+        In DISENGAGE and SAFE_NEUTRAL nothing holds the sleeve against the push: fresh readings
+        that stay within ``sequencer.frozen_position_tolerance_m`` of each other, with the
+        reported velocity within ``frozen_position_velocity_max_m_s``, in two frames at least,
+        while the
+        reported force (counted from ``frozen_position_force_min_n``) adds up to
+        ``frozen_position_impulse_free_n_s`` (``..._end_stop_n_s`` at the end stop, where
+        breaking away is slow) mean a frozen sensor; a loop on a frozen reading pushes the
+        sleeve across neutral into the other gear. Only fresh SAC_Status frames count
+        (``actuator_age_s`` < dt), so lost frames (held values) are left to the RX timeout.
+        Not in ENGAGE, where a blocker legitimately holds the sleeve still.
         """
         cfg = self.config.sequencer
-        pushing = (
-            self.phase in _FREE_MOVE_PHASES
-            and valid.actuator
-            and not self.position_distrusted
-            and abs(inputs.shift_force_actual_n) >= cfg.frozen_position_force_min_n
-        )
-        if not pushing:
+        if self.phase not in _FREE_MOVE_PHASES or not valid.actuator or self.position_distrusted:
             self._frozen_reference_m = None
-            self.frozen_s = 0.0
+            self.frozen_impulse_n_s = 0.0
             return False
         if not inputs.actuator_age_s < dt_s:
             return False  # no new reading this cycle: neither evidence nor counter-evidence
         x = inputs.sleeve_position_m
         reference = self._frozen_reference_m
-        if reference is None or not abs(x - reference) <= cfg.frozen_position_tolerance_m:
-            self._frozen_reference_m = x
-            self.frozen_s = 0.0
+        still = abs(inputs.sleeve_velocity_m_s) <= cfg.frozen_position_velocity_max_m_s
+        if (
+            reference is None
+            or not abs(x - reference) <= cfg.frozen_position_tolerance_m
+            or not still
+        ):
+            self._frozen_reference_m = x if still else None
+            self.frozen_impulse_n_s = 0.0
+            self.frozen_frames = 0
             return False
-        self.frozen_s += dt_s
-        return self.frozen_s >= cfg.frozen_position_time_s - _TIME_EPS_S
+        force_n = abs(inputs.shift_force_actual_n)
+        if force_n >= cfg.frozen_position_force_min_n:
+            self.frozen_impulse_n_s += force_n * dt_s
+            self.frozen_frames += 1
+        free = abs(x) < self.config.geometry.engaged_threshold_m
+        needed_n_s = (
+            cfg.frozen_position_impulse_free_n_s
+            if free
+            else cfg.frozen_position_impulse_end_stop_n_s
+        )
+        return self.frozen_frames >= 2 and self.frozen_impulse_n_s >= needed_n_s
 
     def _more_force_than_commanded(
         self, inputs: TcuInputs, valid: Validity, force_command_n: float, dt_s: float

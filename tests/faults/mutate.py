@@ -115,8 +115,8 @@ MUTANTS = (
     Mutant(
         "frozen_position_check_never_fires",
         "tcu/sequencer/sequencer.py",
-        "return self.frozen_s >= cfg.frozen_position_time_s - _TIME_EPS_S",
-        "return self.frozen_s >= 1000.0",
+        "return self.frozen_impulse_n_s >= needed_n_s",
+        "return self.frozen_impulse_n_s >= 1e9",
     ),
     Mutant(
         "reported_force_check_never_fires",

@@ -28,9 +28,12 @@ BUDGET_RX_1MS_S = 0.010 + LATENCY_S  # 10 x 1 ms timeout, or 5 bad frames (hyste
 BUDGET_RX_5MS_S = 0.050 + LATENCY_S
 BUDGET_RX_10MS_S = 0.100 + LATENCY_S
 BUDGET_PLAUSIBILITY_S = SEQ.plausibility_debounce_s + LATENCY_S
-# the reported force reaches frozen_position_force_min_n (150 of 300 N through the actuator's
-# 3 ms lag, one tick of transport) within 3 ms, then frozen_position_time_s
-BUDGET_FROZEN_S = 0.003 + SEQ.frozen_position_time_s + LATENCY_S
+# at the end stop the reported force (300 N through the actuator's 3 ms lag) adds up to the
+# end-stop impulse within its time at 200 N on average, plus a tick of transport
+BUDGET_FROZEN_S = SEQ.frozen_position_impulse_end_stop_n_s / 200.0 + 0.001 + LATENCY_S
+# a reading step the velocity does not explain is caught in the frame it appears; noise of
+# 2 mm std gives one within a few frames
+BUDGET_STEP_S = 0.005 + LATENCY_S
 BUDGET_CONTRACT_S = 0.010 + LATENCY_S  # the actuator's command timeout, then SAFE_STOP seen
 RX_INVALID = {F.ACTUATOR_RX_INVALID, F.INVERTER_RX_INVALID, F.SPEED_RX_INVALID}
 RECOVERY = CosimScenario(
@@ -281,9 +284,9 @@ CASES = [
     Case(
         "position_noise",
         _plant("position_noise", 0.05),
-        frozenset(),
-        0.0,
-        _shift_ends_documented,
+        frozenset({F.POSITION_IMPLAUSIBLE}),
+        BUDGET_STEP_S,
+        _latched_no_force,
     ),
     Case(
         "position_out_of_range",

@@ -388,9 +388,8 @@ def test_a_position_frozen_under_force_in_disengage_is_implausible_within_its_ti
     detected = next(
         i for i, o in enumerate(history) if o.fault_code is FaultCode.POSITION_IMPLAUSIBLE
     )
-    # the reported force reaches 150 N three cycles after 300 N are commanded (3 ms lag),
-    # then frozen_position_time_s
-    assert detected - pushing <= 3 + round(seq.frozen_position_time_s / 0.001) + 1
+    # the reported force (3 ms lag) adds up to the end-stop impulse at 200 N on average
+    assert detected - pushing <= round(seq.frozen_position_impulse_end_stop_n_s / 0.2) + 1
     after = history[detected:]
     assert all(o.phase in (P.SAFE_NEUTRAL, P.FAULT_LATCHED) for o in after)
     # no closed-loop force on the distrusted reading, motor off
@@ -501,3 +500,14 @@ def test_a_position_step_the_velocity_explains_is_not_implausible() -> None:
             dataclasses.replace(base, sleeve_position_m=x_m, sleeve_velocity_m_s=v_m_s), 0.001
         )
     assert out.fault_code is FaultCode.NONE and not core.sequencer.position_distrusted
+
+
+def test_no_closed_loop_force_on_a_position_older_than_its_age_limit() -> None:
+    core, toy = started()
+    toy.shift_request = ShiftRequest.GEAR_2
+    run(core, toy, 0.08)  # torque reduced: pushing out of gear 1
+    max_age_s = core.config.sequencer.position_max_age_s
+    fresh = core.step(dataclasses.replace(toy.inputs(), actuator_age_s=max_age_s), 0.001)
+    assert fresh.phase is P.DISENGAGE and fresh.shift_force_request_n != 0.0
+    old = core.step(dataclasses.replace(toy.inputs(), actuator_age_s=max_age_s + 0.001), 0.001)
+    assert old.phase is P.DISENGAGE and old.shift_force_request_n == 0.0
