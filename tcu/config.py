@@ -185,7 +185,8 @@ class SequencerConfig(_Section):
     # reported |force| may exceed the model's largest |value| over the last force_envelope_s
     # (transport, jitter, delays the loop tolerates) by force_excess_tolerance_n, in fresh
     # frames for force_excess_time_s at most. Less force than commanded (a weak or jammed
-    # actuator) is left to the phase timeouts.
+    # actuator) is left to the phase timeouts, except in SAFE_NEUTRAL (below the model's
+    # smallest |value| by the tolerance), where stopping the loop is safe either way.
     actuator_lag_s: float = _num(0.003, 0.0, 0.1, "s")
     force_envelope_s: float = _num(0.006, 0.001, 0.1, "s")
     force_excess_tolerance_n: float = _num(80.0, 1.0, 10000.0, "N")
@@ -326,9 +327,8 @@ class GuardConfig(_Section):
     # no force towards a not-yet-engaged gear while |dw| of that gear exceeds this
     engage_speed_difference_max_rad_s: float = _num(60.0 * RPM_TO_RAD_S, 0.01, 200.0, "rad/s")
     # dw is extrapolated from its last two samples over the sample age plus one cycle, at most
-    # this far (TSM/INV arrive every 5 ms; a longer horizon clips a ringing dw at the start of
-    # ENGAGE often enough to change marginal spring engagements, docs/faults.md)
-    dw_prediction_max_s: float = _num(0.003, 0.0, 0.1, "s")
+    # this far (TSM/INV arrive every 5 ms)
+    dw_prediction_max_s: float = _num(0.006, 0.0, 0.1, "s")
     # outside DISENGAGE a push out of the other gear's side may not carry the sleeve across
     # neutral: coast prediction with a sleeve lighter and a coast longer than the shipped
     # plant's (1.4 kg; m/c = 13 ms)

@@ -52,6 +52,11 @@ _INVERTER_STATES = {int(s): s for s in InverterState}
 _SHIFT_REQUESTS = {int(s): s for s in ShiftRequest}
 
 
+ACTUATOR_QUEUE_HOLD_S = 0.02
+"""How long after a burst of SAC_Status frames their values still count as held up (s): a
+delayed frame ahead of them releases a burst every cycle of the delayed message (5 ms)."""
+
+
 def _age_s(last_update_s: float | None, now_s: float) -> float:
     """Age (s) of a message's values; infinite before the first frame."""
     return math.inf if last_update_s is None else max(0.0, now_s - last_update_s)
@@ -91,6 +96,11 @@ class TcuNode:
         self.commands_started_s: float | None = None
         self._health_cycle_s = codec.message("TCU_Health").cycle_time_s or 0.1
         self._next_health_s = -float("inf")
+        # SAC_Status arriving in bursts was held up on the way (see _watch_actuator_queue)
+        self._sac_cycle_s = codec.message("SAC_Status").cycle_time_s or 0.001
+        self._sac_updates = 0
+        self._sac_queue_s = 0.0
+        self._sac_queued_until_s = -math.inf
 
     # ----------------------------------------------------------------- the cycle
     def receive(self, frames: Iterable[can.Message], now_s: float) -> None:
@@ -124,6 +134,7 @@ class TcuNode:
             )
         self._last_time_s = now_s
         self.rx.update(now_s)
+        self._watch_actuator_queue(now_s, dt_s)
         inputs = self._inputs(now_s)
         outputs = self.core.step(inputs, dt_s)
         self.last_inputs = inputs
@@ -176,6 +187,29 @@ class TcuNode:
     def phase(self) -> ShiftPhase:
         return self.core.phase
 
+    def _watch_actuator_queue(self, now_s: float, dt_s: float) -> None:
+        """Notice SAC_Status frames that arrive in a burst: held up behind other frames (a
+        delayed frame ahead of them in a FIFO), so their values are older than their arrival.
+
+        More frames in one cycle than its length explains (plus one of jitter) means the
+        oldest waited at least (n - 1) cycles; for ACTUATOR_QUEUE_HOLD_S after such a burst
+        the values count as at least that old (``TcuInputs.actuator_age_s``), which keeps
+        the position loop open and the freshness-based checks paused.
+        """
+        updates = self.rx.update_count("SAC_Status")
+        frames = updates - self._sac_updates
+        self._sac_updates = updates
+        explained = math.floor(dt_s / self._sac_cycle_s + 1e-9) + 2
+        if frames > explained:
+            self._sac_queue_s = (frames - 1) * self._sac_cycle_s
+            self._sac_queued_until_s = now_s + ACTUATOR_QUEUE_HOLD_S
+
+    def _actuator_age_s(self, now_s: float) -> float:
+        age_s = _age_s(self.rx.last_update_s("SAC_Status"), now_s)
+        if now_s < self._sac_queued_until_s:
+            return max(age_s, self._sac_queue_s)
+        return age_s
+
     # ----------------------------------------------------------------- mapping
     def _inputs(self, now_s: float) -> TcuInputs:
         rx = self.rx
@@ -207,7 +241,7 @@ class TcuNode:
             vehicle_valid=rx.valid("VCU_Request")
             and rx.valid("VCU_Vehicle")
             and shift_request is not None,
-            actuator_age_s=_age_s(rx.last_update_s("SAC_Status"), now_s),
+            actuator_age_s=self._actuator_age_s(now_s),
         )
 
     def _set_command_values(self, outputs: TcuOutputs) -> None:

@@ -236,7 +236,7 @@ class Sequencer:
         # SAC_Status contradicting the force: not debounced by plausibility_debounce_s (a loop
         # on such a reading pushes the sleeve across neutral within it). Both checks run every
         # cycle: they keep timers and the force model
-        frozen = self._position_frozen_under_force(inputs, valid, dt_s)
+        frozen = self._position_frozen_under_force(inputs, valid, dt_s, force_command_n)
         excess = self._more_force_than_commanded(inputs, valid, force_command_n, dt_s)
         jumped = self._position_step_implausible(inputs, valid, dt_s)
         if frozen or excess or jumped:
@@ -385,7 +385,9 @@ class Sequencer:
                 return FaultCode.SPEED_IMPLAUSIBLE
         return FaultCode.NONE
 
-    def _position_frozen_under_force(self, inputs: TcuInputs, valid: Validity, dt_s: float) -> bool:
+    def _position_frozen_under_force(
+        self, inputs: TcuInputs, valid: Validity, dt_s: float, force_command_n: float = 0.0
+    ) -> bool:
         """True when the sleeve is pushed but its position reading does not move.
 
         In DISENGAGE and SAFE_NEUTRAL nothing holds the sleeve against the push: fresh readings
@@ -397,7 +399,8 @@ class Sequencer:
         breaking away is slow) mean a frozen sensor; a loop on a frozen reading pushes the
         sleeve across neutral into the other gear. Only fresh SAC_Status frames count
         (``actuator_age_s`` < dt), so lost frames (held values) are left to the RX timeout.
-        Not in ENGAGE, where a blocker legitimately holds the sleeve still.
+        Not in ENGAGE, where a blocker legitimately holds the sleeve still, and only a
+        reported force in the direction of the TCU's command counts.
         """
         cfg = self.config.sequencer
         if self.phase not in _FREE_MOVE_PHASES or not valid.actuator or self.position_distrusted:
@@ -419,7 +422,10 @@ class Sequencer:
             self.frozen_frames = 0
             return False
         force_n = abs(inputs.shift_force_actual_n)
-        if force_n >= cfg.frozen_position_force_min_n:
+        # only the push the TCU commands counts: a force left over from before (pressing the
+        # sleeve into a blocker it was engaging) legitimately holds it still
+        pushing = inputs.shift_force_actual_n * force_command_n > 0.0
+        if pushing and force_n >= cfg.frozen_position_force_min_n:
             self.frozen_impulse_n_s += force_n * dt_s
             self.frozen_frames += 1
         free = abs(x) < self.config.geometry.engaged_threshold_m
@@ -441,7 +447,10 @@ class Sequencer:
         frames for ``force_excess_time_s`` means the frame shows an older state than the
         commands (frames delayed, e.g. replaying a push the TCU has since stopped) or an
         actuator pushing on its own: either way its position cannot close a loop. Checked
-        outside INIT and FAULT_LATCHED (the TCU commands nothing there).
+        outside INIT and FAULT_LATCHED (the TCU commands nothing there). In SAFE_NEUTRAL a
+        reported |force| below the model's smallest |value| over the envelope by the same
+        tolerance counts too (frames older than the push): elsewhere a weak or jammed actuator
+        is left to the phase timeouts and their limp reaction.
         """
         cfg = self.config.sequencer
         lag_s = cfg.actuator_lag_s
@@ -459,8 +468,15 @@ class Sequencer:
             return False
         if not inputs.actuator_age_s < dt_s:
             return False  # no new frame: held values are the RX timeout's business
-        envelope_n = max(value for _, value in history)
-        if not abs(inputs.shift_force_actual_n) > envelope_n + cfg.force_excess_tolerance_n:
+        reported_n = abs(inputs.shift_force_actual_n)
+        excess = reported_n > max(value for _, value in history) + cfg.force_excess_tolerance_n
+        # in SAFE_NEUTRAL also less force than commanded: frames older than the push (or an
+        # actuator not following); stopping the loop is the safe reaction to either there
+        deficit = (
+            self.phase is P.SAFE_NEUTRAL
+            and reported_n < min(value for _, value in history) - cfg.force_excess_tolerance_n
+        )
+        if not (excess or deficit):
             self.force_excess_s = 0.0
             return False
         self.force_excess_s += dt_s

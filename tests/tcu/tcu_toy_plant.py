@@ -9,6 +9,7 @@ output shaft. Faults can be injected by setting the attributes.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from tcu.types import ActuatorState, InverterState, MotorMode, ShiftRequest, TcuInputs, TcuOutputs
@@ -32,7 +33,9 @@ class ToyPlant:
     motor_torque_nm: float = 0.0
     engaged: int = 1
     time_s: float = 0.0
-    stuck: bool = False  # sleeve cannot move at all
+    stuck: bool = False  # jammed actuator: no force (it reports 0 N), the sleeve stays put
+    actuator_lag_s: float = 0.003
+    actuator_force_n: float = 0.0  # what the actuator delivers and reports
     block_always: bool = False  # engagement always blocked
     driver_demand_nm: float = 80.0
     shift_request: ShiftRequest = ShiftRequest.NONE
@@ -45,7 +48,7 @@ class ToyPlant:
             time_s=self.time_s,
             sleeve_position_m=self.x_m,
             sleeve_velocity_m_s=self.v_m_s,
-            shift_force_actual_n=0.0,
+            shift_force_actual_n=self.actuator_force_n,
             actuator_state=ActuatorState.ACTIVE,
             actuator_valid=True,
             motor_speed_rad_s=self.motor_speed_rad_s,
@@ -70,7 +73,11 @@ class ToyPlant:
             goal = max(-100.0, min(100.0, 5.0 * speed_error))
         self.motor_torque_nm += (goal - self.motor_torque_nm) * min(1.0, dt_s / self.torque_tau_s)
         # sleeve
-        force = out.shift_force_request_n if out.shift_actuator_enable else 0.0
+        request = out.shift_force_request_n if out.shift_actuator_enable and not self.stuck else 0.0
+        self.actuator_force_n += (request - self.actuator_force_n) * (
+            1.0 - math.exp(-dt_s / self.actuator_lag_s)
+        )
+        force = self.actuator_force_n
         locked = self.stuck or (self.engaged and abs(self.motor_torque_nm) > 5.0)
         if locked:
             self.v_m_s = 0.0

@@ -265,7 +265,10 @@ def test_speeds_not_matching_the_ratio_go_safe_neutral() -> None:
     bad = dataclasses.replace(toy.inputs(), output_shaft_speed_rad_s=10.0)
     outs = [core.step(bad, 0.001) for _ in range(30)]
     assert outs[-1].phase is P.SAFE_NEUTRAL
-    assert outs[-1].fault_code is FaultCode.SPEED_IMPLAUSIBLE
+    # the first code latched (the static inputs then also show a push that has no effect)
+    assert next(o.fault_code for o in outs if o.fault_code is not FaultCode.NONE) is (
+        FaultCode.SPEED_IMPLAUSIBLE
+    )
 
 
 def test_inverter_fault_in_gear_latches_and_blocks_shifts() -> None:
