@@ -204,9 +204,10 @@ class SequencerConfig(_Section):
     # after SAC_Status was invalid (RX timeout, errors), no closed-loop force until its frames
     # have been valid this long: the reported force must first show that they are current
     actuator_resume_hold_s: float = _num(0.005, 0.0, 1.0, "s")
-    # no closed-loop force on a position older than this (s; SAC_Status comes every 1 ms):
-    # frames held up behind a delayed one leave the loop blind well inside the RX timeout
-    position_max_age_s: float = _num(0.003, 0.0, 1.0, "s")
+    # no closed-loop force on a position older than this (s; SAC_Status comes every 1 ms,
+    # one frame late or lost is tolerated): frames held up behind a delayed one, or rejected
+    # ones, leave the loop blind well inside the RX timeout
+    position_max_age_s: float = _num(0.0015, 0.0, 1.0, "s")
     # the sleeve must stay beyond the engaged threshold this long before torque comes back
     # (a sleeve that bounces off the end stop is not engaged yet)
     engaged_hold_s: float = _num(0.005, 0.0, 0.1, "s")

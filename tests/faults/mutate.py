@@ -46,8 +46,8 @@ MUTANTS = (
     Mutant(
         "guard_dw_check_inverted",
         "tcu/safety/guard.py",
-        "return abs(dw) <= self.engage_dw_max_rad_s  # False for NaN",
-        "return abs(dw) >= self.engage_dw_max_rad_s",
+        "return abs(dw) <= limit and abs(predicted) <= limit  # False for NaN",
+        "return abs(dw) >= limit",
     ),
     Mutant(
         "guard_invalid_speeds_allow_engagement",
@@ -115,8 +115,8 @@ MUTANTS = (
     Mutant(
         "frozen_position_check_never_fires",
         "tcu/sequencer/sequencer.py",
-        "return self.frozen_impulse_n_s >= needed_n_s",
-        "return self.frozen_impulse_n_s >= 1e9",
+        "return self.frozen_frames >= 2 and self.frozen_impulse_n_s >= needed_n_s",
+        "return self.frozen_frames >= 2 and self.frozen_impulse_n_s >= 1e9",
     ),
     Mutant(
         "reported_force_check_never_fires",
@@ -204,7 +204,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--tests",
         nargs="*",
-        default=["tests/faults/test_fault_catalogue.py", "tests/faults/test_guard_backstop.py"],
+        default=[
+            "tests/tcu/test_tcu_core.py",
+            "tests/tcu/test_tcu_guard.py",
+            "tests/faults/test_fault_catalogue.py",
+            "tests/faults/test_guard_backstop.py",
+        ],
         help="test paths run against each mutant",
     )
     parser.add_argument(
