@@ -2,12 +2,13 @@
 coupled directly through their I/O types, tick by tick (1 ms).
 
 This is the reference the bus runs are compared against. With ``bus_timing=True`` (default)
-it reproduces when values travel on the bus, but not how they are encoded: each side sees the
-other's values one tick late (the lockstep transport delay), each message only in the ticks its
-DBC cycle time sends it (SAC_Status and TCU_ShiftCmd every 1 ms, INV_Status, TSM_Speeds and
-TCU_MotorCmd every 5 ms, the VCU messages every 10 ms), and the TCU's commands only once every
-input has arrived. What remains between this run and the bus run is what CAN adds on top: the
-DBC's signal resolution (1 µm, 0.05 rad/s, 0.01 N·m, 0.1 N, ...), E2E and supervision.
+it reproduces when and how values travel on the bus: each side sees the other's values one tick
+late (the lockstep transport delay), each message only in the ticks its DBC cycle time sends it
+(SAC_Status, TSM_Speeds and TCU_ShiftCmd every 1 ms, INV_Status and TCU_MotorCmd every 5 ms,
+the VCU messages every 10 ms), each value rounded and clamped as the DBC encodes it (1 µm,
+0.05 rad/s, 0.01 N·m, 0.1 N, ...), and the TCU's commands only once every input has arrived.
+What remains between this run and the bus run is E2E and supervision, which have nothing to
+catch in a fault-free run.
 
 With ``bus_timing=False`` the two are coupled ideally (no delay, every value every tick): the
 engagement then starts from a different residual speed difference and tooth phase, and the
@@ -16,7 +17,8 @@ synchronizer's response to those is strongly nonlinear, so its KPIs are not a 5 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any, TypeVar
 
 from can_io.codec import Codec
 from cosim.run import CosimScenario, with_strategy
@@ -37,9 +39,32 @@ from tcu.types import (
 )
 
 TICK_S = 0.001
+_T = TypeVar("_T", PlantOutputs, TcuOutputs)
 _PLANT_MESSAGES = ("SAC_Status", "INV_Status", "TSM_Speeds", "VCU_Request", "VCU_Vehicle")
 _TCU_MESSAGES = ("TCU_ShiftCmd", "TCU_MotorCmd")
 _NO_COMMAND = PlantInputs()  # actuator disabled, motor off: what the plant does before commands
+# the signals each message carries, by the field of PlantOutputs / TcuOutputs they come from
+_PLANT_SIGNALS = {
+    "SAC_Status": {
+        "SleevePosition_m": "sleeve_position_m",
+        "SleeveVelocity_m_s": "sleeve_velocity_m_s",
+        "ShiftForceActual_N": "shift_force_actual_n",
+    },
+    "INV_Status": {"MotorSpeed_rad_s": "motor_speed_rad_s", "MotorTorque_Nm": "motor_torque_nm"},
+    "TSM_Speeds": {"OutputShaftSpeed_rad_s": "output_shaft_speed_rad_s"},
+    "VCU_Request": {},
+    "VCU_Vehicle": {
+        "VehicleSpeed_m_s": "vehicle_speed_m_s",
+        "VehicleAccel_m_s2": "vehicle_accel_m_s2",
+    },
+}
+_TCU_SIGNALS = {
+    "TCU_ShiftCmd": {"ShiftForceRequest_N": "shift_force_request_n"},
+    "TCU_MotorCmd": {
+        "MotorTorqueRequest_Nm": "motor_torque_request_nm",
+        "MotorSpeedRequest_rad_s": "motor_speed_request_rad_s",
+    },
+}
 
 
 @dataclass
@@ -53,6 +78,19 @@ def _cycle_ticks(codec: Codec, message_name: str) -> int:
     cycle_s = codec.message(message_name).cycle_time_s
     assert cycle_s is not None, f"{message_name} has no cycle time"
     return max(1, round(cycle_s / TICK_S))
+
+
+def _as_encoded(codec: Codec, message_name: str, fields: dict[str, str], values: _T) -> _T:
+    """``values`` with the fields of ``message_name`` as the DBC carries them (rounded to the
+    signal's resolution, clamped to its range)."""
+    if not fields:
+        return values
+    payload = codec.encode_payload(
+        message_name, {signal: getattr(values, field) for signal, field in fields.items()}, 0
+    )
+    decoded = codec.decode_payload(message_name, payload)
+    changes: dict[str, Any] = {field: float(decoded[signal]) for signal, field in fields.items()}
+    return replace(values, **changes)
 
 
 def _request_at(scenario: CosimScenario, time_s: float) -> int:
@@ -158,7 +196,9 @@ def run_offline(
                 if not bus_timing:
                     plant_seen[name] = commands
                 elif (k - commands_from) % cycle == 0:
-                    in_flight_to_plant[name] = commands
+                    in_flight_to_plant[name] = _as_encoded(
+                        codec, name, _TCU_SIGNALS[name], commands
+                    )
         # --- the plant's tick: what the TCU sent in the previous tick has arrived
         if bus_timing:
             plant_seen.update(in_flight_to_plant_previous)
@@ -171,7 +211,8 @@ def run_offline(
         recorder.append(outputs)
         for name, cycle in plant_cycles.items():
             if k % cycle == 0:
-                in_flight_to_tcu[name] = (now_s, outputs)
+                encoded = _as_encoded(codec, name, _PLANT_SIGNALS[name], outputs)
+                in_flight_to_tcu[name] = (now_s, encoded)
         in_flight_to_plant_previous, in_flight_to_plant = in_flight_to_plant, {}
     shifts: list[tuple[float, int, ShiftMetrics]] = []
     events = list(scenario.shifts)

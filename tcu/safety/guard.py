@@ -10,9 +10,11 @@ rule. Rules (x = sleeve position, s = +1 for gear 2 / -1 for gear 1, F = shift f
    (x·s > -neutral_window) but not yet engaged there (x·s < engaged_threshold) is only allowed
    when gear s is synchronous: valid speeds, and both the measured |dw_s| and its prediction
    within guard.engage_speed_difference_max_rad_s; otherwise F = 0. The prediction
-   extrapolates dw_s from its last two samples over the sample's age plus one cycle (at most
-   guard.dw_prediction_max_s; not through zero): TSM_Speeds and INV_Status arrive every 5 ms,
-   and a sleeve on a tooth top reaches the dogs within one sample.
+   extrapolates the motor speed and the output-shaft speed, each from its last two samples
+   over that sample's age plus one cycle (at most guard.dw_prediction_max_s), and does not
+   carry dw through zero: INV_Status arrives every 5 ms, TSM_Speeds every 1 ms, a sleeve on a
+   tooth top reaches the dogs within one 5 ms sample, and on the dogs the output shaft rings
+   at up to about 700 rad/s².
    From the other side (x·s ≤ -neutral_window) a push towards an unsynchronised gear s is
    the disengagement's job in DISENGAGE (its loop brakes the sleeve at neutral). In every
    other phase it is limited to what still lets the sleeve coast to rest inside the neutral
@@ -39,8 +41,9 @@ from tcu.config import TcuConfig
 from tcu.types import MotorMode, ShiftPhase
 
 P = ShiftPhase
-_DW_RATE_STALE_S = 0.012
-"""A dw rate older than this (two 5 ms TSM/INV samples missed) is not extrapolated."""
+_RATE_STALE_S = 0.012
+"""A speed rate older than this (two 5 ms INV_Status samples missed; TSM_Speeds times out at
+10 ms) is not extrapolated."""
 
 
 class GuardedCommand(NamedTuple):
@@ -76,39 +79,49 @@ class OutputGuard:
         self.actuator_lag_s = config.sequencer.actuator_lag_s
         self.dw_prediction_max_s = config.guard.dw_prediction_max_s
         self.limited_count = 0
-        # per gear (+1: gear 2, -1: gear 1): last dw sample, its rate (rad/s^2), its age (s)
-        self._dw_last: dict[float, float] = {}
-        self._dw_rate: dict[float, float] = {1.0: 0.0, -1.0: 0.0}
-        self._dw_age_s: dict[float, float] = {1.0: 0.0, -1.0: 0.0}
+        # per speed ("motor", "output"): last sample (rad/s), its rate (rad/s^2), its age (s)
+        self._speed_last: dict[str, float] = {}
+        self._speed_rate: dict[str, float] = {"motor": 0.0, "output": 0.0}
+        self._speed_age_s: dict[str, float] = {"motor": 0.0, "output": 0.0}
 
     def observe_speeds(
         self, motor_speed_rad_s: float, output_shaft_speed_rad_s: float, valid: bool, dt_s: float
     ) -> None:
-        """Track each gear's dw samples (a changed value is a new sample) for the prediction."""
-        for direction, ratio in ((1.0, self.gear2_ratio), (-1.0, self.gear1_ratio)):
-            dw = motor_speed_rad_s / ratio - output_shaft_speed_rad_s if valid else math.nan
-            if not math.isfinite(dw):
-                self._dw_last.pop(direction, None)
-                self._dw_rate[direction] = 0.0
-                self._dw_age_s[direction] = 0.0
+        """Track the motor and the output-shaft speed samples (a changed value is a new
+        sample) for the dw prediction: each has its own message and cycle (INV_Status 5 ms,
+        TSM_Speeds 1 ms), so each has its own rate."""
+        for name, speed in (("motor", motor_speed_rad_s), ("output", output_shaft_speed_rad_s)):
+            speed = speed if valid else math.nan
+            if not math.isfinite(speed):
+                self._speed_last.pop(name, None)
+                self._speed_rate[name] = 0.0
+                self._speed_age_s[name] = 0.0
                 continue
-            last = self._dw_last.get(direction)
-            age_s = self._dw_age_s[direction] + dt_s
+            last = self._speed_last.get(name)
+            age_s = self._speed_age_s[name] + dt_s
             if last is None:
-                self._dw_rate[direction] = 0.0
+                self._speed_rate[name] = 0.0
                 age_s = 0.0
-            elif dw != last:
-                self._dw_rate[direction] = (dw - last) / age_s
+            elif speed != last:
+                self._speed_rate[name] = (speed - last) / age_s
                 age_s = 0.0
-            self._dw_last[direction] = dw
-            self._dw_age_s[direction] = age_s
+            self._speed_last[name] = speed
+            self._speed_age_s[name] = age_s
+
+    def _speed_change(self, name: str, dt_s: float) -> float:
+        """How far speed ``name`` moves from its last sample by the next cycle (rad/s)."""
+        age_s = self._speed_age_s[name]
+        if age_s > _RATE_STALE_S:
+            return 0.0  # samples missing: the rate is stale (the RX timeouts cover the loss)
+        return self._speed_rate[name] * min(age_s + dt_s, self.dw_prediction_max_s)
 
     def predicted_dw_rad_s(self, direction: float, dw: float, dt_s: float) -> float:
-        """dw of gear ``direction`` extrapolated to the next cycle from its last two samples."""
-        age_s = self._dw_age_s[direction]
-        if age_s > _DW_RATE_STALE_S:
-            return dw  # samples missing: the rate is stale (the RX timeouts cover the loss)
-        predicted = dw + self._dw_rate[direction] * min(age_s + dt_s, self.dw_prediction_max_s)
+        """dw of gear ``direction`` extrapolated to the next cycle, each speed from its last
+        two samples."""
+        ratio = self.gear2_ratio if direction > 0.0 else self.gear1_ratio
+        predicted = (
+            dw + self._speed_change("motor", dt_s) / ratio - self._speed_change("output", dt_s)
+        )
         # a dw converging on synchronism is not extrapolated through it to the other sign
         return 0.0 if predicted * dw <= 0.0 else predicted
 

@@ -22,7 +22,7 @@ def test_total_load_at_the_default_bitrate_is_within_the_design_limit(codec: Cod
     assert DEFAULT_BITRATE_BIT_S == 1_000_000
     report = compute_busload(codec, DEFAULT_BITRATE_BIT_S)
     assert report.total_fraction <= BUSLOAD_LIMIT_FRACTION
-    assert report.total_fraction == pytest.approx(0.32885, abs=1e-5)
+    assert report.total_fraction == pytest.approx(0.40485, abs=1e-5)
 
 
 def test_500_kbit_would_exceed_the_limit(codec: Codec) -> None:
@@ -36,8 +36,8 @@ def test_cli_prints_each_message_and_the_total(capsys: pytest.CaptureFixture[str
     assert main(["busload"]) == 0
     out = capsys.readouterr().out
     assert "SAC_Status" in out and "13.50%" in out
-    assert "total (act and pt on one channel)" in out and "32.89%" in out
+    assert "total (act and pt on one channel)" in out and "40.49%" in out
     assert main(["busload", "--bitrate", "500000"]) == 0
-    assert "65.77%" in capsys.readouterr().out
+    assert "80.97%" in capsys.readouterr().out
     assert main(["busload", "--bitrate", "-1"]) == 2
     assert "--bitrate" in capsys.readouterr().err

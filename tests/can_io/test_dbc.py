@@ -24,7 +24,7 @@ EXPECTED_MESSAGES = [
      {"MotorModeRequest", "MotorTorqueRequest_Nm", "MotorSpeedRequest_rad_s"}),
     (0x0D0, "INV_Status", {"INV"}, {"TCU"}, "pt", 5, True,
      {"MotorSpeed_rad_s", "MotorTorque_Nm", "InverterState"}),
-    (0x0E0, "TSM_Speeds", {"TSM"}, {"TCU"}, "pt", 5, True, {"OutputShaftSpeed_rad_s"}),
+    (0x0E0, "TSM_Speeds", {"TSM"}, {"TCU"}, "pt", 1, True, {"OutputShaftSpeed_rad_s"}),
     (0x100, "VCU_Request", {"VCU"}, {"TCU"}, "pt", 10, True,
      {"DriverTorqueDemand_Nm", "ShiftRequest"}),
     (0x110, "VCU_Vehicle", {"VCU"}, {"TCU"}, "pt", 10, True,

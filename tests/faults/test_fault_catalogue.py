@@ -191,7 +191,7 @@ CASES = [
         "silence_speed_sensor_module_in_gear",
         _in_gear_silence,
         frozenset({F.SPEED_RX_INVALID}),
-        BUDGET_RX_5MS_S,
+        BUDGET_RX_1MS_S,  # TSM_Speeds: 1 ms cycle
         _stays_in_gear_then_recovers,
         RECOVERY,
     ),
@@ -248,7 +248,7 @@ CASES = [
         "wrong_dlc",
         _frame("wrong_dlc", P.SPEED_SYNC, ("TSM_Speeds",)),
         frozenset({F.SPEED_RX_INVALID}),
-        BUDGET_RX_5MS_S,
+        BUDGET_RX_1MS_S,
         _safe_neutral,
     ),
     Case(
@@ -313,7 +313,7 @@ CASES = [
         "speed_sensor_loss_during_sync",
         _plant("speed_sensor_loss", P.SPEED_SYNC, 0.01),
         frozenset({F.SPEED_IMPLAUSIBLE}),
-        BUDGET_PLAUSIBILITY_S + 0.005,  # + one TSM cycle until the step is read
+        BUDGET_PLAUSIBILITY_S + 0.001,  # + one TSM_Speeds cycle (1 ms) until the step is read
         lambda run: (_safe_neutral(run), _no_shift_after(run, 0.25)),
     ),
     Case(

@@ -17,12 +17,10 @@ from tcu.config import STRATEGY_NAMES
 from tcu.service import ServiceConfig, TcuService
 from tcu.types import FaultCode, MotorMode, ShiftPhase
 
-# t_s and t_p within 5 % of the bus-free run with the bus's timing (cosim/offline.py); what
-# differs is only the DBC's resolution (1 um, 1e-4 m/s, 0.1 N, 0.01 N*m, 0.05 rad/s). In the
-# closed position/velocity loops it moves the sleeve's impacts by microseconds, which moves the
-# filtered jerk peak and the shift-motor work by up to about 6 % (measured): 8 % for those.
-TIMING_TOLERANCE = 0.05
-IMPACT_TOLERANCE = 0.08
+# The bus-free run with the bus's timing and encoding (cosim/offline.py) is the reference: in a
+# fault-free run E2E and supervision change nothing, so every KPI is the same number. A
+# difference is a bug in one of the two paths (a message late, a signal mapped or scaled wrong).
+MATCH_TOLERANCE = 1e-9
 
 
 def _strip_timestamps(path: Path) -> list[str]:
@@ -56,15 +54,10 @@ def test_upshift_completes_over_the_bus_and_matches_the_offline_run(
 
     offline = run_offline(scenario)
     ((_, _, reference),) = offline.shifts
-    for name, tolerance in (
-        ("t_s_s", TIMING_TOLERANCE),
-        ("t_p_s", TIMING_TOLERANCE),
-        ("jerk_engagement_max_m_s3", IMPACT_TOLERANCE),
-        ("work_j", IMPACT_TOLERANCE),
-    ):
+    for name in ("t_s_s", "t_p_s", "jerk_engagement_max_m_s3", "work_j", "impact_speed_m_s"):
         ours, ref = getattr(shift.metrics, name), getattr(reference, name)
         assert math.isfinite(ours) and math.isfinite(ref)
-        assert abs(ours - ref) <= tolerance * abs(ref), (name, ours, ref)
+        assert abs(ours - ref) <= MATCH_TOLERANCE * abs(ref), (name, ours, ref)
 
 
 def test_downshift_completes() -> None:

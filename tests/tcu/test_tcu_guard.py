@@ -143,3 +143,35 @@ def test_engagement_needs_the_predicted_speed_difference_within_the_limit_too() 
     for dw in (5.0,) * 5 + (0.5,):
         out = check(guard, x=0.002, force_n=200.0, speeds=((output + dw) * 1.2, output))
     assert out.shift_force_request_n == 200.0
+
+
+def test_a_ringing_output_shaft_is_extrapolated_from_its_1ms_samples() -> None:
+    # on the dog teeth the output shaft rings at up to ~700 rad/s^2 (TSM_Speeds every 1 ms);
+    # the motor, off for the engagement, holds its speed
+    limit = TcuConfig().guard.engage_speed_difference_max_rad_s
+    motor = (50.0 + 4.0) * 1.2  # dw(gear 2) = 4 rad/s at output 50 rad/s
+    guard = OutputGuard(TcuConfig())
+    allowed = []
+    for tick in range(8):
+        output = 50.0 - 0.7 * tick  # dw rises by 0.7 rad/s per 1 ms sample
+        out = check(guard, x=0.004, force_n=200.0, speeds=(motor, output))
+        allowed.append((round(motor / 1.2 - output, 2), out.shift_force_request_n == 200.0))
+    # blocked while the measured dw is still a sample's rise (2 ms ahead: 1.4) below the limit
+    first_blocked = next(dw for dw, ok in allowed if not ok)
+    assert limit - 1.4 - 1e-9 <= first_blocked < limit, allowed
+
+
+def test_each_speed_has_its_own_rate_so_a_5ms_motor_sample_is_no_jump() -> None:
+    # vehicle and motor accelerating together (dw steady on average): the output shaft sampled
+    # every 1 ms, the motor every 5 ms. Taken as one dw signal, each motor sample would be a
+    # 0.25 rad/s jump within 1 ms (250 rad/s^2) and block the push 0.15 rad/s below the limit.
+    limit = TcuConfig().guard.engage_speed_difference_max_rad_s
+    guard = OutputGuard(TcuConfig())
+    dw0 = limit - 0.15
+    forces = []
+    for tick in range(30):
+        output = 50.0 + 0.05 * tick  # 50 rad/s^2
+        motor = (50.0 + dw0) * 1.2 + 0.3 * (tick // 5)  # 60 rad/s^2 = 50 rad/s^2 at the output
+        out = check(guard, x=0.002, force_n=200.0, speeds=(motor, output))
+        forces.append(out.shift_force_request_n)
+    assert forces[10:] == [200.0] * 20
