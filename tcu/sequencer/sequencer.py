@@ -234,8 +234,9 @@ class Sequencer:
         else:
             self.implausible_s = 0.0
         # SAC_Status contradicting the force: not debounced by plausibility_debounce_s (a loop
-        # on such a reading pushes the sleeve across neutral within it). Both checks run every
+        # on such a reading pushes the sleeve across neutral within it). The checks run every
         # cycle: they keep timers and the force model
+        self.actuator_valid_s = self.actuator_valid_s + dt_s if valid.actuator else 0.0
         frozen = self._position_frozen_under_force(inputs, valid, dt_s, force_command_n)
         excess = self._more_force_than_commanded(inputs, valid, force_command_n, dt_s)
         jumped = self._position_step_implausible(inputs, valid, dt_s)
@@ -462,7 +463,6 @@ class Sequencer:
         history.append((self._force_clock_s, abs(self.force_model_n)))
         while history[0][0] < self._force_clock_s - cfg.force_envelope_s:
             history.popleft()
-        self.actuator_valid_s = self.actuator_valid_s + dt_s if valid.actuator else 0.0
         if self.phase is P.INIT or self.phase is P.FAULT_LATCHED or not valid.actuator:
             self.force_excess_s = 0.0
             return False
