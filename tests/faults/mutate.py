@@ -50,6 +50,12 @@ MUTANTS = (
         "return abs(dw) >= limit",
     ),
     Mutant(
+        "guard_speeds_not_extrapolated",
+        "tcu/safety/guard.py",
+        "return self._speed_rate[name] * min(age_s + dt_s, self.dw_prediction_max_s)",
+        "return 0.0",
+    ),
+    Mutant(
         "guard_invalid_speeds_allow_engagement",
         "tcu/safety/guard.py",
         "        if not speeds_valid:\n            return False",
