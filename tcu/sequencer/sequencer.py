@@ -40,11 +40,12 @@ _TIME_EPS_S = 1e-9
 
 TRANSIENT_CODES = frozenset({FaultCode.GUARD_LIMITED, FaultCode.SHIFT_REJECTED})
 OUTPUT_SPEED_STEP_MAX_RAD_S = 40.0
-"""Largest plausible change of the output-shaft speed between two TSM readings (5 ms). The
-vehicle itself changes it by < 3 rad/s in 5 ms (30 m/s² at the wheels), but the light
-sleeve/hub/output shaft rings by up to 14.5 rad/s per 5 ms when the sleeve leaves a gear
-(co-simulation, every strategy and synchronizer); 40 rad/s keeps a margin of 2.7 and still
-sees a speed signal lost above about 2.7 m/s."""
+"""Largest plausible change of the output-shaft speed between two TSM readings (1 ms apart;
+sized when they were 5 ms apart, which it still covers). The vehicle itself changes it by
+< 3 rad/s in 5 ms (30 m/s² at the wheels), but the light sleeve/hub/output shaft rings by up to
+14.5 rad/s per 5 ms when the sleeve leaves a gear (co-simulation, every strategy and
+synchronizer); 40 rad/s keeps a margin of 2.7 and still sees a speed signal lost above about
+2.7 m/s."""
 SENSOR_DISTRUST_CODES = frozenset({FaultCode.POSITION_IMPLAUSIBLE, FaultCode.SPEED_IMPLAUSIBLE})
 """Codes after which a sensor is not trusted until ``clear_faults``: no further shift (a
 synchronisation or engagement on a wrong position or speed is not safe), and after a position
