@@ -102,7 +102,10 @@ def _request_at(scenario: CosimScenario, time_s: float) -> int:
 
 
 def _tcu_inputs(
-    seen: dict[str, tuple[float, PlantOutputs]], scenario: CosimScenario, now_s: float
+    seen: dict[str, tuple[float, PlantOutputs]],
+    scenario: CosimScenario,
+    driver_torque_nm: float,
+    now_s: float,
 ) -> TcuInputs:
     sac = seen["SAC_Status"][1]
     inv = seen["INV_Status"][1]
@@ -122,7 +125,7 @@ def _tcu_inputs(
         inverter_valid=True,
         output_shaft_speed_rad_s=tsm.output_shaft_speed_rad_s,
         speed_valid=True,
-        driver_torque_demand_nm=scenario.driver_torque_nm,
+        driver_torque_demand_nm=driver_torque_nm,
         shift_request=ShiftRequest(_request_at(scenario, request_time_s)),
         vehicle_speed_m_s=vehicle.vehicle_speed_m_s,
         vehicle_accel_m_s2=vehicle.vehicle_accel_m_s2,
@@ -162,6 +165,15 @@ def run_offline(
         vehicle_speed_m_s=scenario.vehicle_speed_m_s,
         motor_torque_nm=scenario.driver_torque_nm,
     )
+    # the driver's demand as VCU_Request carries it (the plant sends the scenario's value)
+    driver_nm = float(
+        codec.decode_payload(
+            "VCU_Request",
+            codec.encode_payload(
+                "VCU_Request", {"DriverTorqueDemand_Nm": scenario.driver_torque_nm}, 0
+            ),
+        )["DriverTorqueDemand_Nm"]
+    )
     plant_cycles = {name: _cycle_ticks(codec, name) for name in _PLANT_MESSAGES}
     tcu_cycles = {name: _cycle_ticks(codec, name) for name in _TCU_MESSAGES}
     recorder = TraceRecorder()
@@ -184,7 +196,7 @@ def run_offline(
         else:
             tcu_seen = {name: (now_s, outputs) for name in _PLANT_MESSAGES}
         if len(tcu_seen) == len(_PLANT_MESSAGES):
-            commands = core.step(_tcu_inputs(tcu_seen, scenario, now_s), TICK_S)
+            commands = core.step(_tcu_inputs(tcu_seen, scenario, driver_nm, now_s), TICK_S)
             if commands_from is None:
                 commands_from = k
         else:

@@ -328,8 +328,11 @@ class GuardConfig(_Section):
     # no force towards a not-yet-engaged gear while |dw| of that gear exceeds this
     engage_speed_difference_max_rad_s: float = _num(60.0 * RPM_TO_RAD_S, 0.01, 200.0, "rad/s")
     # the motor and output-shaft speeds are each extrapolated from their last two samples over
-    # the sample age plus one cycle, at most this far (INV_Status every 5 ms, TSM_Speeds 1 ms)
+    # the sample age plus one cycle; the motor speed (INV_Status every 5 ms) at most this far
     dw_prediction_max_s: float = _num(0.006, 0.0, 0.1, "s")
+    # the output-shaft speed (TSM_Speeds every 1 ms) at most this far; a reading unchanged
+    # this long is steady (its old rate is no longer extrapolated)
+    output_speed_prediction_max_s: float = _num(0.002, 0.0, 0.1, "s")
     # outside DISENGAGE a push out of the other gear's side may not carry the sleeve across
     # neutral: coast prediction with a sleeve lighter and a coast longer than the shipped
     # plant's (1.4 kg; m/c = 13 ms)

@@ -11,10 +11,12 @@ rule. Rules (x = sleeve position, s = +1 for gear 2 / -1 for gear 1, F = shift f
    when gear s is synchronous: valid speeds, and both the measured |dw_s| and its prediction
    within guard.engage_speed_difference_max_rad_s; otherwise F = 0. The prediction
    extrapolates the motor speed and the output-shaft speed, each from its last two samples
-   over that sample's age plus one cycle (at most guard.dw_prediction_max_s), and does not
-   carry dw through zero: INV_Status arrives every 5 ms, TSM_Speeds every 1 ms, a sleeve on a
-   tooth top reaches the dogs within one 5 ms sample, and on the dogs the output shaft rings
-   at up to about 700 rad/s².
+   over that sample's age plus one cycle (at most guard.dw_prediction_max_s for the motor,
+   guard.output_speed_prediction_max_s for the output shaft, whose reading unchanged that
+   long counts as steady); the motor's part does not carry dw through zero (its speed control
+   stops at synchronism), the output shaft's may (it rings). INV_Status arrives every 5 ms,
+   TSM_Speeds every 1 ms; a sleeve on a tooth top reaches the dogs within one 5 ms sample,
+   and on the dogs the output shaft rings at up to about 700 rad/s².
    From the other side (x·s ≤ -neutral_window) a push towards an unsynchronised gear s is
    the disengagement's job in DISENGAGE (its loop brakes the sleeve at neutral). In every
    other phase it is limited to what still lets the sleeve coast to rest inside the neutral
@@ -41,9 +43,10 @@ from tcu.config import TcuConfig
 from tcu.types import MotorMode, ShiftPhase
 
 P = ShiftPhase
-_RATE_STALE_S = 0.012
-"""A speed rate older than this (two 5 ms INV_Status samples missed; TSM_Speeds times out at
-10 ms) is not extrapolated."""
+_MOTOR_RATE_STALE_S = 0.012
+"""A motor-speed rate older than this (two 5 ms INV_Status samples missed) is not
+extrapolated; the RX timeout covers the loss."""
+_TIME_EPS_S = 1e-9
 
 
 class GuardedCommand(NamedTuple):
@@ -78,6 +81,12 @@ class OutputGuard:
         self.coast_time_s = config.guard.coast_time_s
         self.actuator_lag_s = config.sequencer.actuator_lag_s
         self.dw_prediction_max_s = config.guard.dw_prediction_max_s
+        output_max_s = config.guard.output_speed_prediction_max_s
+        # per speed: how far a rate is extrapolated at most, and the sample age from which it
+        # is not (the motor's samples may be missed; an output reading unchanged over a whole
+        # prediction span is steady: 1 ms samples of a changing speed always change)
+        self._prediction_max_s = {"motor": self.dw_prediction_max_s, "output": output_max_s}
+        self._rate_stale_s = {"motor": _MOTOR_RATE_STALE_S, "output": output_max_s}
         self.limited_count = 0
         # per speed ("motor", "output"): last sample (rad/s), its rate (rad/s^2), its age (s)
         self._speed_last: dict[str, float] = {}
@@ -111,19 +120,20 @@ class OutputGuard:
     def _speed_change(self, name: str, dt_s: float) -> float:
         """How far speed ``name`` moves from its last sample by the next cycle (rad/s)."""
         age_s = self._speed_age_s[name]
-        if age_s > _RATE_STALE_S:
-            return 0.0  # samples missing: the rate is stale (the RX timeouts cover the loss)
-        return self._speed_rate[name] * min(age_s + dt_s, self.dw_prediction_max_s)
+        if age_s >= self._rate_stale_s[name] - _TIME_EPS_S:
+            return 0.0  # no new value for that long: the old rate no longer holds
+        return self._speed_rate[name] * min(age_s + dt_s, self._prediction_max_s[name])
 
     def predicted_dw_rad_s(self, direction: float, dw: float, dt_s: float) -> float:
         """dw of gear ``direction`` extrapolated to the next cycle, each speed from its last
         two samples."""
         ratio = self.gear2_ratio if direction > 0.0 else self.gear1_ratio
-        predicted = (
-            dw + self._speed_change("motor", dt_s) / ratio - self._speed_change("output", dt_s)
-        )
-        # a dw converging on synchronism is not extrapolated through it to the other sign
-        return 0.0 if predicted * dw <= 0.0 else predicted
+        converged = dw + self._speed_change("motor", dt_s) / ratio
+        # the motor's speed control converging on synchronism stops there: its part is not
+        # extrapolated through zero; a ringing output shaft does swing through it
+        if converged * dw <= 0.0:
+            converged = 0.0
+        return converged - self._speed_change("output", dt_s)
 
     def push_from_other_side_max_n(
         self, direction: float, position_m: float, velocity_m_s: float, dt_s: float

@@ -52,7 +52,7 @@ MUTANTS = (
     Mutant(
         "guard_speeds_not_extrapolated",
         "tcu/safety/guard.py",
-        "return self._speed_rate[name] * min(age_s + dt_s, self.dw_prediction_max_s)",
+        "return self._speed_rate[name] * min(age_s + dt_s, self._prediction_max_s[name])",
         "return 0.0",
     ),
     Mutant(

@@ -156,15 +156,42 @@ def test_a_ringing_output_shaft_is_extrapolated_from_its_1ms_samples() -> None:
         output = 50.0 - 0.7 * tick  # dw rises by 0.7 rad/s per 1 ms sample
         out = check(guard, x=0.004, force_n=200.0, speeds=(motor, output))
         allowed.append((round(motor / 1.2 - output, 2), out.shift_force_request_n == 200.0))
-    # blocked while the measured dw is still a sample's rise (2 ms ahead: 1.4) below the limit
+    # blocked while the measured dw is still one cycle's rise (0.7) below the limit, and no
+    # earlier (a prediction twice as far would block at 5.4)
     first_blocked = next(dw for dw, ok in allowed if not ok)
-    assert limit - 1.4 - 1e-9 <= first_blocked < limit, allowed
+    assert limit - 0.7 - 1e-9 <= first_blocked < limit, allowed
+
+
+def test_an_output_speed_that_stops_changing_is_steady_after_its_prediction_span() -> None:
+    # the output shaft ringing up to dw = limit - 0.5, then steady: its old rate (700 rad/s^2)
+    # counts for guard.output_speed_prediction_max_s (2 ms), not for the motor's 12 ms
+    limit = TcuConfig().guard.engage_speed_difference_max_rad_s
+    motor = (50.0 + limit - 0.5) * 1.2
+    guard = OutputGuard(TcuConfig())
+    forces = []
+    for tick in range(8):
+        output = 50.0 + 0.7 * max(0, 3 - tick)  # falls by 0.7 per ms, steady from tick 3 on
+        out = check(guard, x=0.004, force_n=200.0, speeds=(motor, output))
+        forces.append(out.shift_force_request_n)
+    # ticks 3 and 4: the last rate still extrapolated; from tick 5 (2 ms unchanged) steady
+    assert forces[3:5] == [0.0, 0.0] and forces[5:] == [200.0] * 3, forces
+
+
+def test_a_ringing_output_shaft_is_extrapolated_through_synchronism() -> None:
+    # dw of gear 2 swinging through zero by 6.8 rad/s per 1 ms sample (a ring far harder than
+    # the model's, to isolate the rule): on the other side its magnitude counts; only the
+    # motor's converging speed control is held at synchronism
+    motor = 50.0 * 1.2
+    guard = OutputGuard(TcuConfig())
+    for dw in (14.1, 7.3, 0.5):
+        out = check(guard, x=0.004, force_n=200.0, speeds=(motor, 50.0 - dw))
+    assert out.shift_force_request_n == 0.0  # predicted -6.3 rad/s
 
 
 def test_each_speed_has_its_own_rate_so_a_5ms_motor_sample_is_no_jump() -> None:
     # vehicle and motor accelerating together (dw steady on average): the output shaft sampled
     # every 1 ms, the motor every 5 ms. Taken as one dw signal, each motor sample would be a
-    # 0.25 rad/s jump within 1 ms (250 rad/s^2) and block the push 0.15 rad/s below the limit.
+    # 0.2 rad/s jump within 1 ms (200 rad/s^2) and block the push 0.15 rad/s below the limit.
     limit = TcuConfig().guard.engage_speed_difference_max_rad_s
     guard = OutputGuard(TcuConfig())
     dw0 = limit - 0.15

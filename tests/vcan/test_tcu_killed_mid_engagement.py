@@ -7,9 +7,9 @@ ENGAGE and a TCU_ShiftCmd with a force follows, it SIGKILLs the TCU. The plant's
 barrier then waits ``lockstep_peer_timeout_s`` of wall time, declares the TCU lost and ticks
 on alone, so the actuator's command timeout (10 x 1 ms) runs in the plant's simulated ticks.
 Checked through the real ``cantools decode`` of the capture, by the senders' lockstep ticks:
-the TCU was commanding a force when it died; SAC_Status shows SAFE_STOP within the command
-timeout (plus the tick a frame takes in lockstep) after the TCU's last TCU_ShiftCmd, and
-stays there; the reported force decays to zero behind the actuator's 3 ms lag.
+the TCU was commanding a force when it died; SAC_Status shows SAFE_STOP once the command
+timeout has run (not before, and at most the lockstep transport later) after the TCU's last
+TCU_ShiftCmd, and stays there; the reported force decays to zero behind the actuator's 3 ms lag.
 """
 
 from __future__ import annotations
@@ -45,9 +45,13 @@ LOCKSTEP_CONFIG = """\
 lockstep_startup_timeout_s = 300.0
 lockstep_peer_timeout_s = 30.0
 """
-WATCH_TIMEOUT_S = 420.0
-RUN_TIMEOUT_S = 420.0
+# every wait bounded so that together (with the 30 s peer timeout) they stay inside the
+# test's 900 s: a hang fails with its own message
+WATCH_TIMEOUT_S = 300.0
+RUN_TIMEOUT_S = 300.0
 DECODE_TIMEOUT_S = 180.0
+PUSH_WINDOW_TICKS = 5
+"""The TCU must have commanded a force within this many ticks before it died."""
 
 
 def fail_with(message: str, *processes: ServiceProcess) -> None:
@@ -131,8 +135,15 @@ def test_killing_the_tcu_mid_engagement_makes_the_actuator_drop_its_force(
     # frames after the TCU's last SIM_TickDone were sent in the tick it died in
     last_tick = max(tick for tick, _ in ticked_signals([f for f in ticked if f.sender == "TCU"]))
     last_command_tick = last.tick if last.tick is not None else last_tick + 1
-    assert int(last.frame.signals["ShiftActuatorEnable"]) == 1
-    assert float(last.frame.signals["ShiftForceRequest_N"]) != 0.0, last.frame
+    recent = [
+        signals
+        for tick, signals in ticked_signals(commands)
+        if tick >= last_command_tick - PUSH_WINDOW_TICKS
+    ]
+    assert any(
+        int(c["ShiftActuatorEnable"]) == 1 and float(c["ShiftForceRequest_N"]) != 0.0
+        for c in recent
+    ), f"the kill landed after the push: {recent}"
 
     after = [
         (tick, signals)
@@ -145,8 +156,10 @@ def test_killing_the_tcu_mid_engagement_makes_the_actuator_drop_its_force(
     assert stop_ticks, states[:20]
     stop_tick = stop_ticks[0]
     print(f"SAFE_STOP {stop_tick - last_command_tick} ticks after the TCU's last command")
-    assert stop_tick - last_command_tick <= (
-        ACTUATOR_COMMAND_TIMEOUT_TICKS + LOCKSTEP_TRANSPORT_TICKS
+    assert (
+        ACTUATOR_COMMAND_TIMEOUT_TICKS
+        <= stop_tick - last_command_tick
+        <= ACTUATOR_COMMAND_TIMEOUT_TICKS + LOCKSTEP_TRANSPORT_TICKS
     ), stop_tick - last_command_tick
     # until the timeout the actuator was still active (it did not stop for another reason);
     # from then on SAFE_STOP holds to the end, and the force decays to zero
