@@ -4,10 +4,10 @@ controller → output guard → encode + E2E, i.e. ``TcuNode.receive(frames)`` +
 The TCU runs in closed loop with the project's plant behind its CAN nodes
 (:class:`plant_sim.nodes.PlantNodes`), frame to frame with one tick of transport delay and no
 bus in between, shifting 1 → 2 → 1 every second so every phase is timed. The input frames
-arrive at their DBC cycle times (SAC_Status every 1 ms, INV/TSM every 5 ms, VCU every 10 ms)
-with advancing alive counters and CRCs, exactly as the plant sends them. Only the TCU side is
-timed; the plant's own step is not counted. ``TcuCore.step`` is timed inside the same cycles
-through a thin wrapper, which splits the cycle into core and CAN work.
+arrive at their DBC cycle times (SAC_Status and TSM_Speeds every 1 ms, INV_Status every 5 ms,
+VCU every 10 ms) with advancing alive counters and CRCs, exactly as the plant sends them.
+Only the TCU side is timed; the plant's own step is not counted. ``TcuCore.step`` is timed
+inside the same cycles through a thin wrapper, which splits the cycle into core and CAN work.
 
 The baseline is the budget: the 1 ms base period.
 
