@@ -21,7 +21,15 @@ from typing import Any
 
 import can
 import pytest
-from vcan_runs import ServiceProcess, TickedFrame, assign_ticks, cantools_decode, cli
+from vcan_runs import (
+    ServiceProcess,
+    TickedFrame,
+    assign_ticks,
+    cantools_decode,
+    cli,
+    fail_with,
+    lockstep_args,
+)
 
 from can_io.codec import Codec
 from tcu.types import ActuatorState, ShiftPhase
@@ -52,10 +60,6 @@ RUN_TIMEOUT_S = 300.0
 DECODE_TIMEOUT_S = 180.0
 PUSH_WINDOW_TICKS = 5
 """The TCU must have commanded a force within this many ticks before it died."""
-
-
-def fail_with(message: str, *processes: ServiceProcess) -> None:
-    pytest.fail(message + "\n" + "\n".join(p.describe() for p in processes), pytrace=False)
 
 
 def wait_for_engagement_push(bus: can.BusABC, codec: Codec, timeout_s: float) -> float | None:
@@ -96,20 +100,7 @@ def test_killing_the_tcu_mid_engagement_makes_the_actuator_drop_its_force(
     tmp_path: Path,
 ) -> None:
     codec = Codec()
-    config_path = tmp_path / "lockstep.toml"
-    config_path.write_text(LOCKSTEP_CONFIG)
-    common = [
-        "--config",
-        str(config_path),
-        "--interface",
-        "socketcan",
-        "--channel",
-        vcan_channel,
-        "--time-mode",
-        "lockstep",
-        "--duration",
-        str(DURATION_S),
-    ]
+    common = lockstep_args(tmp_path, LOCKSTEP_CONFIG, vcan_channel, DURATION_S)
     capture = candump_capture()
     plant = ServiceProcess("plant", [cli("plant-sim"), "run", *common], tmp_path)
     tcu = ServiceProcess("tcu", [cli("tcu"), "run", *common], tmp_path)

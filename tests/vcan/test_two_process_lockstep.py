@@ -40,6 +40,8 @@ from vcan_runs import (
     cantools_decode,
     cli,
     counter_breaks,
+    fail_with,
+    lockstep_args,
 )
 
 from can_io.codec import Codec
@@ -114,10 +116,6 @@ class LockstepRun:
     wall_s: float
 
 
-def fail_with(message: str, *processes: ServiceProcess) -> None:
-    pytest.fail(message + "\n" + "\n".join(p.describe() for p in processes), pytrace=False)
-
-
 @pytest.fixture(scope="module")
 def lockstep_run(
     module_candump_capture: Callable[..., Any],
@@ -128,20 +126,7 @@ def lockstep_run(
     folder = tmp_path_factory.mktemp("lockstep")
     reference = run_cosim(CosimScenario(duration_s=DURATION_S))
 
-    config_path = folder / "lockstep.toml"
-    config_path.write_text(LOCKSTEP_CONFIG)
-    common = [
-        "--config",
-        str(config_path),
-        "--interface",
-        "socketcan",
-        "--channel",
-        vcan_channel,
-        "--time-mode",
-        "lockstep",
-        "--duration",
-        str(DURATION_S),
-    ]
+    common = lockstep_args(folder, LOCKSTEP_CONFIG, vcan_channel, DURATION_S)
     kpi_path = folder / "plant_kpis.json"
     started_s = time.monotonic()
     capture = module_candump_capture()

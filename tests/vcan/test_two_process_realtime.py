@@ -46,6 +46,7 @@ from vcan_runs import (
     cantools_decode,
     cli,
     counter_breaks,
+    fail_with,
     median,
 )
 
@@ -105,10 +106,6 @@ def bad_crc_payloads(codec: Codec) -> list[bytes]:
         assert not codec.check_e2e("SAC_Status", frame)
         payloads.append(bytes(frame))
     return payloads
-
-
-def fail_with(message: str, *processes: ServiceProcess) -> None:
-    pytest.fail(message + "\n" + "\n".join(p.describe() for p in processes), pytrace=False)
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,7 @@
 """Helpers for the two-process tests on vcan0: start the real CLIs, read candump logs through
 the real ``cantools decode`` command, split lockstep traffic into ticks.
 
-Nothing here asserts; the test modules do.
+Nothing here asserts; the test modules do (``fail_with`` only reports a failure they found).
 """
 
 from __future__ import annotations
@@ -15,6 +15,8 @@ import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import pytest
 
 from can_io.codec import Codec
 
@@ -91,6 +93,31 @@ class ServiceProcess:
 def cli(name: str) -> str:
     """The project's console script ``name`` beside this interpreter (.venv/bin)."""
     return str(BIN_DIR / name)
+
+
+def fail_with(message: str, *processes: ServiceProcess) -> None:
+    """Fail the test with ``message`` and each process's command line, stdout and stderr."""
+    pytest.fail(message + "\n" + "\n".join(p.describe() for p in processes), pytrace=False)
+
+
+def lockstep_args(folder: Path, config_text: str, channel: str, duration_s: float) -> list[str]:
+    """The arguments ``plant-sim run`` and ``tcu run`` share in a lockstep run on SocketCAN
+    ``channel``: the service config ``config_text`` (written to ``folder/lockstep.toml``) and
+    the simulated duration."""
+    config_path = folder / "lockstep.toml"
+    config_path.write_text(config_text)
+    return [
+        "--config",
+        str(config_path),
+        "--interface",
+        "socketcan",
+        "--channel",
+        channel,
+        "--time-mode",
+        "lockstep",
+        "--duration",
+        str(duration_s),
+    ]
 
 
 # ----------------------------------------------------------------------------- decoding
