@@ -80,16 +80,20 @@ def _cycle_ticks(codec: Codec, message_name: str) -> int:
     return max(1, round(cycle_s / TICK_S))
 
 
+def _on_the_bus(codec: Codec, message_name: str, signals: dict[str, float]) -> dict[str, float]:
+    """``signals`` of ``message_name`` as the DBC carries them (rounded to each signal's
+    resolution, clamped to its range)."""
+    decoded = codec.decode_payload(message_name, codec.encode_payload(message_name, signals, 0))
+    return {name: float(decoded[name]) for name in signals}
+
+
 def _as_encoded(codec: Codec, message_name: str, fields: dict[str, str], values: _T) -> _T:
-    """``values`` with the fields of ``message_name`` as the DBC carries them (rounded to the
-    signal's resolution, clamped to its range)."""
+    """``values`` with the fields that ``message_name`` carries as the DBC carries them."""
     if not fields:
         return values
-    payload = codec.encode_payload(
-        message_name, {signal: getattr(values, field) for signal, field in fields.items()}, 0
-    )
-    decoded = codec.decode_payload(message_name, payload)
-    changes: dict[str, Any] = {field: float(decoded[signal]) for signal, field in fields.items()}
+    sent = {signal: getattr(values, field) for signal, field in fields.items()}
+    received = _on_the_bus(codec, message_name, sent)
+    changes: dict[str, Any] = {field: received[signal] for signal, field in fields.items()}
     return replace(values, **changes)
 
 
@@ -166,14 +170,9 @@ def run_offline(
         motor_torque_nm=scenario.driver_torque_nm,
     )
     # the driver's demand as VCU_Request carries it (the plant sends the scenario's value)
-    driver_nm = float(
-        codec.decode_payload(
-            "VCU_Request",
-            codec.encode_payload(
-                "VCU_Request", {"DriverTorqueDemand_Nm": scenario.driver_torque_nm}, 0
-            ),
-        )["DriverTorqueDemand_Nm"]
-    )
+    driver_nm = _on_the_bus(
+        codec, "VCU_Request", {"DriverTorqueDemand_Nm": scenario.driver_torque_nm}
+    )["DriverTorqueDemand_Nm"]
     plant_cycles = {name: _cycle_ticks(codec, name) for name in _PLANT_MESSAGES}
     tcu_cycles = {name: _cycle_ticks(codec, name) for name in _TCU_MESSAGES}
     recorder = TraceRecorder()

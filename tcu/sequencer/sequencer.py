@@ -395,8 +395,7 @@ class Sequencer:
         In DISENGAGE and SAFE_NEUTRAL nothing holds the sleeve against the push: fresh readings
         that stay within ``sequencer.frozen_position_tolerance_m`` of each other, with the
         reported velocity within ``frozen_position_velocity_max_m_s``, in two frames at least,
-        while the
-        reported force (counted from ``frozen_position_force_min_n``) adds up to
+        while the reported force (counted from ``frozen_position_force_min_n``) adds up to
         ``frozen_position_impulse_free_n_s`` (``..._end_stop_n_s`` at the end stop, where
         breaking away is slow) mean a frozen sensor; a loop on a frozen reading pushes the
         sleeve across neutral into the other gear. Only fresh SAC_Status frames count
