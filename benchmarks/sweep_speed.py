@@ -4,8 +4,10 @@ The points are Section 4 engagements (spring synchronizer, 30 rpm, shift force s
 100-300 N) run through :func:`plant_sim.experiments.map_points`, the same path as
 ``plant-sim`` sweeps. With 2 workers it is measured twice: with a fresh
 ``ProcessPoolExecutor`` (start-up, imports and numba cache load in each worker included, what a
-one-off sweep pays) and with a warm pool (steady-state throughput). The baseline is the serial
-run in this process (1 worker).
+one-off sweep pays) and with a warm pool (steady-state throughput). The same points also go
+through a local ``dask.distributed`` cluster of 2 worker processes, started once, reached by
+its scheduler address as a remote cluster would be (``--scheduler ADDRESS``); its results
+must equal the local ones. The baseline is the serial run in this process (1 worker).
 
 Standalone: ``.venv/bin/python -m benchmarks.sweep_speed [--quick]``
 """
@@ -64,9 +66,17 @@ def run(quick: bool) -> list[BenchResult]:
     serial_rates: list[float] = []
     cold_rates: list[float] = []
     warm_rates: list[float] = []
+    dask_rates: list[float] = []
     control_ratios: list[float] = []
     same = True
-    with ProcessPoolExecutor(max_workers=2) as pool:
+    from distributed import LocalCluster
+
+    cluster = LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    )
+    address = cluster.scheduler_address
+    map_points(specs[:2], scheduler=address)  # load the kernel in both dask workers
+    with cluster, ProcessPoolExecutor(max_workers=2) as pool:
         list(pool.map(run_point, specs[:2]))  # load the kernel in both workers
         for _ in range(repeats):  # interleaved, so that all three see the same load
             t0 = time.perf_counter()
@@ -78,9 +88,12 @@ def run(quick: bool) -> list[BenchResult]:
             t0 = time.perf_counter()
             warm = map_points(specs, workers=2, executor=pool)
             warm_rates.append(points / (time.perf_counter() - t0))
+            t0 = time.perf_counter()
+            on_dask = map_points(specs, scheduler=address)
+            dask_rates.append(points / (time.perf_counter() - t0))
             same = same and all(
-                a.metrics == b.metrics == c.metrics
-                for a, b, c in zip(serial, cold, warm, strict=True)
+                a.metrics == b.metrics == c.metrics == d.metrics
+                for a, b, c, d in zip(serial, cold, warm, on_dask, strict=True)
             )
             control_ratios.append(parallel_control(100_000 if quick else 1_000_000))
     engaged = sum(bool(r.metrics["engaged"]) for r in serial)
@@ -93,6 +106,13 @@ def run(quick: bool) -> list[BenchResult]:
         note="pool start-up and worker imports included",
     )
     two_warm = repeated("2 workers, warm process pool", "ours", warm_rates, "shifts/s")
+    two_dask = repeated(
+        "2 workers, local dask.distributed cluster",
+        "ours",
+        dask_rates,
+        "shifts/s",
+        note="cluster started once; client connect and task traffic included",
+    )
     result = BenchResult(
         name="sweep",
         title=f"sweep: {points} engagement points, shifts per second",
@@ -103,6 +123,7 @@ def run(quick: bool) -> list[BenchResult]:
             one,
             two_cold,
             two_warm,
+            two_dask,
             single("points engaged", "info", float(engaged), f"of {points}"),
             repeated(
                 "control: plain CPU-bound Python, 2 processes / 1",
@@ -120,13 +141,19 @@ def run(quick: bool) -> list[BenchResult]:
                 f"ideal {min(2, os.cpu_count() or 1)} on this machine",
             ),
             paired_ratio(
+                "speed-up, 2 dask workers / 1",
+                dask_rates,
+                serial_rates,
+                "the cluster path on this machine",
+            ),
+            paired_ratio(
                 "speed-up, 2 fresh workers / 1",
                 cold_rates,
                 serial_rates,
                 "< 1 means the sweep is too short to pay for the pool",
             ),
         ],
-        settings={"results identical across runs": str(same)},
+        settings={"results identical across runs (serial, pools, dask)": str(same)},
     )
     result.wall_s = time.perf_counter() - started
     return [result]

@@ -1,7 +1,9 @@
 """Offline experiments reproducing the paper's Tables 2-6, run in parallel over the cores.
 
 Each point is a picklable :class:`PointSpec` evaluated by the module-level :func:`run_point`, so
-any executor with a ``map`` (ProcessPoolExecutor by default; Dask later) can run a sweep.
+a local process pool (the default) or a Dask cluster (:mod:`plant_sim.cluster`) can run a
+sweep; with a :class:`~plant_sim.sweep_store.ResultStore` finished points are kept and a rerun
+resumes.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ import csv
 import math
 import os
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,6 +22,7 @@ import numpy as np
 from plant_sim.driver import RPM, run_engagement, run_whole_shift
 from plant_sim.metrics import DEFAULT_JERK, JerkEvaluation, MetricConfig, ShiftTrace
 from plant_sim.params import PlantParams, params_from_dict, params_to_dict, with_overrides
+from plant_sim.sweep_store import ResultStore, point_key
 
 
 @dataclass(frozen=True)
@@ -77,28 +80,61 @@ def map_points(
     workers: int | None = None,
     progress: Callable[[int], None] | None = None,
     executor: Executor | None = None,
+    *,
+    store: ResultStore | None = None,
+    scheduler: str | None = None,
 ) -> list[PointResult]:
-    """Run points in parallel (``workers`` processes, default all cores), order preserved."""
+    """Run points in parallel (``workers`` processes, default all cores), order preserved.
+
+    ``store``: points already in it are taken from it (a point that needs its trace and has
+    none stored runs again), every newly finished point is written to it at once, so an
+    interrupted sweep resumes where it stopped. ``scheduler``: a Dask scheduler address (or
+    ``"local"``) to run the points on a ``dask.distributed`` cluster instead of local processes.
+    """
     workers = workers or os.cpu_count() or 1
-    if workers <= 1 or len(specs) <= 1:
-        out = []
-        for s in specs:
-            out.append(run_point(s))
-            if progress:
-                progress(1)
-        return out
-    own = executor is None
-    ex = executor or ProcessPoolExecutor(max_workers=min(workers, len(specs)))
-    try:
-        out = []
-        for r in ex.map(run_point, specs):
-            out.append(r)
-            if progress:
-                progress(1)
-        return out
-    finally:
-        if own:
-            ex.shutdown()
+    results: list[PointResult | None] = [None] * len(specs)
+    keys = [point_key(s) for s in specs] if store is not None else []
+    pending: list[int] = []
+    for i, spec in enumerate(specs):
+        if store is not None and keys[i] in store:
+            trace = store.trace(keys[i]) if spec.keep_trace else None
+            if trace is not None or not spec.keep_trace:
+                results[i] = PointResult(spec, dict(store.metrics[keys[i]]), trace)
+                if progress:
+                    progress(1)
+                continue
+        pending.append(i)
+
+    def finished(slot: int, result: PointResult) -> None:
+        i = pending[slot]
+        results[i] = result
+        if store is not None:
+            store.add(keys[i], specs[i].label, result.metrics, result.trace)
+        if progress:
+            progress(1)
+
+    todo = [specs[i] for i in pending]
+    if scheduler:
+        from plant_sim.cluster import run_on_dask
+
+        run_on_dask(run_point, todo, scheduler, workers, finished)
+    elif workers <= 1 or len(todo) <= 1:
+        for slot, spec in enumerate(todo):
+            finished(slot, run_point(spec))
+    else:
+        own = executor is None
+        ex = executor or ProcessPoolExecutor(max_workers=min(workers, len(todo)))
+        futures = {ex.submit(run_point, spec): slot for slot, spec in enumerate(todo)}
+        try:
+            for future in as_completed(futures):
+                finished(futures[future], future.result())
+        finally:
+            for future in futures:
+                future.cancel()
+            if own:
+                ex.shutdown(cancel_futures=True)
+    assert all(r is not None for r in results)
+    return [r for r in results if r is not None]
 
 
 @dataclass(frozen=True)
@@ -391,8 +427,10 @@ def run_sweep(
     jerk: JerkEvaluation = DEFAULT_JERK,
     keep_traces: bool = False,
     progress: Callable[[int], None] | None = None,
+    store: ResultStore | None = None,
+    scheduler: str | None = None,
 ) -> SweepOutcome:
     sweep = SWEEPS[name]
     specs = sweep_specs(sweep, params, values, jerk, keep_traces)
-    results = map_points(specs, workers, progress)
+    results = map_points(specs, workers, progress, store=store, scheduler=scheduler)
     return SweepOutcome(sweep, result_rows(sweep, results), results)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -31,7 +32,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--json", action="store_true", help="print rows as JSON")
     parser.add_argument("--out", type=Path, default=None, help="write CSV and PNG plots here")
-    parser.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="local processes, or workers of --scheduler local (default: all cores)",
+    )
+    parser.add_argument(
+        "--results",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="keep every finished point in this JSON-lines file as it arrives; a rerun with "
+        "the same file takes the stored points and runs only the missing ones (resume)",
+    )
+    parser.add_argument(
+        "--scheduler",
+        default=os.environ.get("PLANT_SIM_SCHEDULER") or None,
+        metavar="ADDRESS",
+        help="run the points on a Dask distributed cluster: a scheduler address such as "
+        "tcp://10.0.0.5:8786, or 'local' for a local cluster of --workers processes "
+        "(default: $PLANT_SIM_SCHEDULER, else local processes without Dask)",
+    )
     parser.add_argument(
         "--jerk-rate-hz",
         type=float,
@@ -52,9 +74,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from plant_sim.cluster import ClusterError
     from plant_sim.experiments import SWEEPS, format_table, run_sweep, write_outputs
     from plant_sim.metrics import JerkEvaluation
     from plant_sim.params import ParameterError, load_params
+    from plant_sim.sweep_store import ResultStore, StoreError
 
     try:
         params = load_params(args.params)
@@ -76,6 +100,13 @@ def run(args: argparse.Namespace) -> int:
             ) from None
     if args.workers is not None and args.workers < 1:
         raise UserError("--workers must be >= 1")
+    store = None
+    if args.results is not None:
+        try:
+            store = ResultStore(args.results)
+        except StoreError as exc:
+            raise UserError(str(exc)) from None
+    stored_before = len(store) if store is not None else 0
     sweep = SWEEPS[args.name]
     n_points = len(values) if values is not None else len(sweep.values)
     if args.name == "compare":
@@ -95,8 +126,10 @@ def run(args: argparse.Namespace) -> int:
             jerk,
             keep_traces=args.out is not None,
             progress=bar.update if bar else None,
+            store=store,
+            scheduler=args.scheduler,
         )
-    except (ParameterError, ValueError) as exc:
+    except (ParameterError, ValueError, ClusterError, OSError) as exc:
         raise UserError(str(exc)) from None
     finally:
         if bar:
@@ -113,7 +146,14 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(clean, indent=2))
     else:
         print(format_table(sweep, outcome.rows))
-        print(f"  ({len(outcome.rows)} points in {elapsed:.1f} s)")
+        where = f" on the Dask cluster {args.scheduler}" if args.scheduler else ""
+        print(f"  ({len(outcome.rows)} points in {elapsed:.1f} s{where})")
+        if store is not None:
+            ran = len(store) - stored_before
+            print(
+                f"  results: {args.results} "
+                f"({len(outcome.rows) - ran} taken from it, {ran} run now)"
+            )
     if args.out is not None:
         for path in write_outputs(sweep, outcome.results, outcome.rows, args.out, jerk):
             if not args.json:

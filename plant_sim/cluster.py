@@ -1,0 +1,64 @@
+"""Running sweep points on a Dask distributed cluster (``--scheduler ADDRESS``).
+
+The same picklable point function the local process pool runs goes to the cluster's workers;
+results come back as they finish, so the caller can store each one at once (resumable
+sweeps, :mod:`plant_sim.sweep_store`). ``"local"`` starts a ``LocalCluster`` of worker
+processes on this machine (one thread each: the plant's kernel holds the GIL), which runs the
+same path as a remote cluster without one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+LOCAL = "local"
+
+
+class ClusterError(RuntimeError):
+    """The cluster cannot be used (library missing, scheduler unreachable)."""
+
+
+def run_on_dask(
+    fn: Callable[[Any], Any],
+    items: Sequence[Any],
+    address: str,
+    workers: int,
+    on_result: Callable[[int, Any], None],
+    connect_timeout_s: float = 10.0,
+) -> None:
+    """Call ``fn`` on every item on the cluster at ``address``; ``on_result(index, result)``
+    in completion order. An exception raised by ``fn`` on a worker is raised here."""
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError:  # pragma: no cover - a declared dependency
+        raise ClusterError("--scheduler needs dask.distributed (pip install distributed)") from None
+    cluster = None
+    try:
+        if address == LOCAL:
+            cluster = LocalCluster(
+                n_workers=max(1, workers),
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+            )
+            client = Client(cluster)
+        else:
+            client = Client(address, timeout=connect_timeout_s)
+    except (OSError, TimeoutError, ValueError) as exc:
+        if cluster is not None:
+            cluster.close()
+        raise ClusterError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
+    try:
+        # pure=False: two equal points are two tasks (each gets its own result slot)
+        futures = client.map(fn, list(items), pure=False)
+        index = {future.key: i for i, future in enumerate(futures)}
+        try:
+            for future in as_completed(futures):
+                on_result(index[future.key], future.result())
+        finally:
+            client.cancel(futures)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
