@@ -80,7 +80,7 @@ def _cycle_ticks(codec: Codec, message_name: str) -> int:
     return max(1, round(cycle_s / TICK_S))
 
 
-def _on_the_bus(codec: Codec, message_name: str, signals: dict[str, float]) -> dict[str, float]:
+def on_the_bus(codec: Codec, message_name: str, signals: dict[str, float]) -> dict[str, float]:
     """``signals`` of ``message_name`` as the DBC carries them (rounded to each signal's
     resolution, clamped to its range)."""
     decoded = codec.decode_payload(message_name, codec.encode_payload(message_name, signals, 0))
@@ -92,7 +92,7 @@ def _as_encoded(codec: Codec, message_name: str, fields: dict[str, str], values:
     if not fields:
         return values
     sent = {signal: getattr(values, field) for signal, field in fields.items()}
-    received = _on_the_bus(codec, message_name, sent)
+    received = on_the_bus(codec, message_name, sent)
     changes: dict[str, Any] = {field: received[signal] for signal, field in fields.items()}
     return replace(values, **changes)
 
@@ -170,7 +170,7 @@ def run_offline(
         motor_torque_nm=scenario.driver_torque_nm,
     )
     # the driver's demand as VCU_Request carries it (the plant sends the scenario's value)
-    driver_nm = _on_the_bus(
+    driver_nm = on_the_bus(
         codec, "VCU_Request", {"DriverTorqueDemand_Nm": scenario.driver_torque_nm}
     )["DriverTorqueDemand_Nm"]
     plant_cycles = {name: _cycle_ticks(codec, name) for name in _PLANT_MESSAGES}

@@ -13,11 +13,19 @@ from pathlib import Path
 from plant_sim.cli import UserError
 
 NAME = "experiment"
-HELP = "run an offline experiment: compare, stiffness, speed-diff, inertia, force (Tables 2-6)"
+HELP = (
+    "run an offline experiment: compare, stiffness, speed-diff, inertia, force (Tables 2-6), "
+    "controllers (Table 10, the TCU's shift-force strategies in closed loop)"
+)
+# Table 10 needs the TCU's controller code as well as the plant: it lives in the co-simulation
+# harness and is loaded by name; nothing in plant_sim imports it (docs/architecture.md).
+CONTROLLERS_MODULE = "cosim.controllers"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("name", choices=("compare", "stiffness", "speed-diff", "inertia", "force"))
+    parser.add_argument(
+        "name", choices=("compare", "stiffness", "speed-diff", "inertia", "force", "controllers")
+    )
     parser.add_argument(
         "--params",
         type=Path,
@@ -70,10 +78,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--jerk-causal", action="store_true", help="causal filter instead of zero-phase"
     )
+    parser.add_argument(
+        "--tcu-config",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="controllers only: TCU calibration TOML with the strategies' gains "
+        "(default: tcu/data/tcu_default.toml, Table 9)",
+    )
     parser.add_argument("--no-progress", action="store_true")
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.name == "controllers":
+        given = [
+            flag
+            for flag, value in (
+                ("--values", args.values),
+                ("--results", args.results),
+                ("--scheduler", args.scheduler),
+                ("--workers", args.workers),
+            )
+            if value is not None
+        ]
+        if given:
+            raise UserError(f"{', '.join(given)} does not apply to the controllers experiment")
+    elif args.tcu_config is not None:
+        raise UserError("--tcu-config applies only to the controllers experiment")
     from plant_sim.cluster import ClusterError
     from plant_sim.experiments import SWEEPS, format_table, run_sweep, write_outputs
     from plant_sim.metrics import JerkEvaluation
@@ -90,6 +121,11 @@ def run(args: argparse.Namespace) -> int:
         )
     except ValueError as exc:
         raise UserError(f"jerk evaluation: {exc}") from None
+    if args.name == "controllers":
+        import importlib
+
+        experiment = importlib.import_module(CONTROLLERS_MODULE)
+        return int(experiment.run_experiment(args, params, jerk))
     values = None
     if args.values:
         try:
