@@ -59,6 +59,16 @@ SPRING_STIFFNESS_NM_RAD = 50.0
 TARGET_GEAR = 2
 
 
+_CODEC: list[Codec] = []
+
+
+def _codec() -> Codec:
+    """One DBC codec per process (loading the DBC costs more than a whole engagement)."""
+    if not _CODEC:
+        _CODEC.append(Codec())
+    return _CODEC[0]
+
+
 @dataclass
 class ControllerRun:
     strategy: str
@@ -79,7 +89,7 @@ def run_controller_engagement(
 ) -> ControllerRun:
     """One Section 5 engagement with ``strategy`` in closed loop (see the module docstring).
     Stops ``settle_s`` after the gear is engaged, or at ``timeout_s`` (t_s then NaN)."""
-    codec = Codec()
+    codec = _codec()
     geometry = calibration.geometry
     law = make_strategy(strategy, calibration.strategy, calibration.limits.shift_force_max_n)
     target_m = geometry.sleeve_engaged_position_m  # gear 2 is at +x

@@ -17,6 +17,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "plant_sim.commands.experiment",
     "plant_sim.commands.calibrate",
     "plant_sim.commands.run",
+    # needs the TCU's strategy code as well: lives in the co-simulation harness
+    "cosim.tune",
 )
 
 
@@ -28,7 +30,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="plant-sim",
         description="Simulated EV powertrain and two-speed AMT (spring-based or cone "
-        "synchronizer): offline experiments, calibration, and the plant as CAN nodes.",
+        "synchronizer): offline experiments, calibration, tuning of the TCU's shift-force "
+        "strategies, and the plant as CAN nodes.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for module_name in COMMAND_MODULES:

@@ -12,7 +12,7 @@ import csv
 import math
 import os
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,6 +22,7 @@ import numpy as np
 from plant_sim.driver import RPM, run_engagement, run_whole_shift
 from plant_sim.metrics import DEFAULT_JERK, JerkEvaluation, MetricConfig, ShiftTrace
 from plant_sim.params import PlantParams, params_from_dict, params_to_dict, with_overrides
+from plant_sim.runner import run_each
 from plant_sim.sweep_store import ResultStore, point_key
 
 
@@ -114,25 +115,7 @@ def map_points(
             progress(1)
 
     todo = [specs[i] for i in pending]
-    if scheduler:
-        from plant_sim.cluster import run_on_dask
-
-        run_on_dask(run_point, todo, scheduler, workers, finished)
-    elif workers <= 1 or len(todo) <= 1:
-        for slot, spec in enumerate(todo):
-            finished(slot, run_point(spec))
-    else:
-        own = executor is None
-        ex = executor or ProcessPoolExecutor(max_workers=min(workers, len(todo)))
-        futures = {ex.submit(run_point, spec): slot for slot, spec in enumerate(todo)}
-        try:
-            for future in as_completed(futures):
-                finished(futures[future], future.result())
-        finally:
-            for future in futures:
-                future.cancel()
-            if own:
-                ex.shutdown(cancel_futures=True)
+    run_each(run_point, todo, finished, workers=workers, scheduler=scheduler, executor=executor)
     assert all(r is not None for r in results)
     return [r for r in results if r is not None]
 

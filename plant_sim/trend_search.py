@@ -28,42 +28,28 @@ import sys
 from collections import Counter
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from plant_sim.driver import RPM, run_engagement
 from plant_sim.params import ParameterError, PlantParams, load_params, with_overrides
-
-
-@dataclass(frozen=True)
-class Dimension:
-    lo: float
-    hi: float
-    log: bool = False
-
-    def at(self, unit: float) -> float:
-        """The value at ``unit`` in [0, 1] of the range (log-uniform if ``log``)."""
-        if self.log:
-            return math.exp(math.log(self.lo) + unit * (math.log(self.hi) - math.log(self.lo)))
-        return self.lo + unit * (self.hi - self.lo)
-
+from plant_sim.runner import Range
 
 # "speed_difference_sign" < 0.5 runs the sweeps at -dw: the speed difference then turns the dog
 # gear away from the slots instead of towards them (the mirror image of reversing the offset).
 # "limiter_margin_rad" is the limiter angle beyond the dog offset (the limiter must not block
 # the slots). Every other name is a parameter of plant_sim.params.
-SPACE: dict[str, Dimension] = {
-    "spring.dog_offset_fraction": Dimension(0.0, 1.0),
-    "speed_difference_sign": Dimension(0.0, 1.0),
-    "spring.preload_torque_nm": Dimension(0.0, 8.0),
-    "spring.spring_damping_nm_s_rad": Dimension(0.01, 5.0, log=True),
-    "limiter_margin_rad": Dimension(0.005, 0.15, log=True),
-    "sleeve.chamfer_half_angle_rad": Dimension(0.55, 1.25),
-    "sleeve.dog_chamfer_half_angle_rad": Dimension(0.55, 1.25),
-    "sleeve.mass_kg": Dimension(0.5, 3.0, log=True),
-    "sleeve.axial_damping_n_s_m": Dimension(30.0, 1000.0, log=True),
-    "spring.ring_inertia_kg_m2": Dimension(1e-4, 5e-3, log=True),
+SPACE: dict[str, Range] = {
+    "spring.dog_offset_fraction": Range(0.0, 1.0),
+    "speed_difference_sign": Range(0.0, 1.0),
+    "spring.preload_torque_nm": Range(0.0, 8.0),
+    "spring.spring_damping_nm_s_rad": Range(0.01, 5.0, log=True),
+    "limiter_margin_rad": Range(0.005, 0.15, log=True),
+    "sleeve.chamfer_half_angle_rad": Range(0.55, 1.25),
+    "sleeve.dog_chamfer_half_angle_rad": Range(0.55, 1.25),
+    "sleeve.mass_kg": Range(0.5, 3.0, log=True),
+    "sleeve.axial_damping_n_s_m": Range(30.0, 1000.0, log=True),
+    "spring.ring_inertia_kg_m2": Range(1e-4, 5e-3, log=True),
 }
 
 # Reduced sweeps at 30 rpm / 150 N unless varied; Table 6 at J_m = 0.12 (paper_tables.csv).

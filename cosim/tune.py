@@ -1,0 +1,684 @@
+"""``plant-sim tune STRATEGY``: robust tuning of a shift-force strategy over a distribution of
+conditions, not one nominal point.
+
+The strategy's parameters are searched by :func:`scipy.optimize.differential_evolution` over
+bounded, mostly log-scaled ranges. It needs no gradients, and the KPIs jump with the tooth phase
+and stage transitions, so a local or gradient method would stall. It evaluates a whole
+population per generation, which maps onto the parallel runner: local processes, or a Dask
+cluster with ``--scheduler``. Every candidate runs on the same set of conditions, sampled once
+by Latin hypercube from :data:`CONDITION_RANGES`. Each run is one Section 5 engagement,
+:func:`cosim.controllers.run_controller_engagement`, with the TCU's own strategy code.
+
+Objective, to minimise (``objective_terms``), averaged over the conditions:
+
+    jerk(candidate) / jerk(fuzzy dual-loop PI, shipped gains)
+    + 20 * max(0, t_s(candidate) / t_s(constant force, shipped) - 1)
+    + 10 * (1 if not engaged)
+
+Below 1 means less jerk than the paper's best controller on average, with an engagement no
+slower than constant force. The references run on the same conditions.
+
+With ``--results FILE`` every finished shift is stored as it arrives, keyed by its parameters
+and condition (:mod:`plant_sim.sweep_store`). The search is seeded and deterministic, so
+rerunning an interrupted tuning with the same file recomputes nothing it already ran.
+
+The result is written as a complete TCU calibration TOML (``--write``), with
+``strategy.engage`` set to the tuned strategy; ``tcu run`` / ``tcu demo --config`` load it
+unchanged.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cosim.controllers import run_controller_engagement
+from plant_sim.params import (
+    ParameterError,
+    PlantParams,
+    load_params,
+    params_from_dict,
+    params_to_dict,
+    with_overrides,
+)
+from plant_sim.runner import Range, run_each
+from plant_sim.sweep_store import ResultStore, StoreError
+from tcu.config import STRATEGY_NAMES, TcuConfig, TcuConfigError, config_from_mapping, load_config
+
+NAME = "tune"
+HELP = (
+    "tune a shift-force strategy of the TCU over a distribution of conditions "
+    "(differential evolution); writes a TCU calibration TOML"
+)
+
+
+def _log_range(lo: float, hi: float, log: bool = True) -> Range:
+    """A searched gain's range, log-scaled unless ``log=False``."""
+    return Range(lo, hi, log)
+
+
+# Searched parameters per strategy: the calibration section and field, with bounds inside the
+# calibration's own ranges (tcu/config.py).
+_DUAL = {
+    "outer_kp_m_s_per_mm": _log_range(0.005, 2.0),
+    "outer_ki_m_s_per_mm_s": _log_range(1e-4, 1.0),
+    "inner_kp_n_per_m_s": _log_range(100.0, 20000.0),
+    "inner_ki_n_per_m": _log_range(1e-3, 1000.0),
+    "velocity_limit_m_s": _log_range(0.05, 1.5),
+}
+TUNABLE: dict[str, tuple[str, dict[str, Range]]] = {
+    "constant": ("constant", {"force_n": Range(50.0, 300.0)}),
+    "pi-position": (
+        "pi_position",
+        {"kp_n_per_mm": _log_range(5.0, 1000.0), "ki_n_per_mm_s": _log_range(1e-3, 100.0)},
+    ),
+    "dual-pi": ("dual_pi", dict(_DUAL)),
+    "fuzzy-dual-pi": (
+        "fuzzy_dual_pi",
+        {
+            "outer_kp0_m_s_per_mm": _log_range(0.005, 2.0),
+            "outer_ki0_m_s_per_mm_s": _log_range(1e-4, 1.0),
+            "inner_kp_n_per_m_s": _log_range(100.0, 20000.0),
+            "inner_ki_n_per_m": _log_range(1e-3, 1000.0),
+            "velocity_limit_m_s": _log_range(0.05, 1.5),
+            "ke_per_mm": _log_range(0.05, 3.0),
+            "kec_per_mm_s": _log_range(1e-3, 0.2),
+            "kup_m_s_per_mm": _log_range(1e-3, 0.5),
+            "kui_m_s_per_mm_s": _log_range(1e-5, 0.01),
+        },
+    ),
+}
+
+# The distribution of conditions. Speed difference from 25 rpm (below it the shipped model's
+# spring synchronizer butts, docs/model.md) to 60 rpm (the TCU's 45 rpm residual plus margin);
+# EM inertia over Table 5; stiffness around Table 10's 50 N*m/rad; sleeve mass +-20 % of the
+# shipped 1.4 kg; chamfer friction (ring and dog alike) over lubricated steel.
+CONDITION_RANGES: dict[str, tuple[float, float]] = {
+    "speed_difference_rpm": (25.0, 60.0),
+    "powertrain.em_inertia_kg_m2": (0.13, 0.17),
+    "spring.spring_stiffness_nm_rad": (40.0, 60.0),
+    "sleeve.mass_kg": (1.12, 1.68),
+    "chamfer_friction": (0.05, 0.11),
+}
+NOMINAL_CONDITION: dict[str, float] = {"speed_difference_rpm": 30.0}
+T_S_PENALTY = 20.0
+NOT_ENGAGED_PENALTY = 10.0
+
+
+def sample_conditions(count: int, seed: int) -> list[dict[str, float]]:
+    """``count`` conditions by Latin hypercube over :data:`CONDITION_RANGES`."""
+    from scipy.stats import qmc
+
+    names = list(CONDITION_RANGES)
+    unit = qmc.LatinHypercube(d=len(names), seed=seed).random(count)
+    return [
+        {
+            n: float(CONDITION_RANGES[n][0] + u * (CONDITION_RANGES[n][1] - CONDITION_RANGES[n][0]))
+            for n, u in zip(names, row, strict=True)
+        }
+        for row in unit
+    ]
+
+
+def condition_params(params: PlantParams, condition: dict[str, float]) -> PlantParams:
+    overrides = {k: v for k, v in condition.items() if "." in k}
+    if "chamfer_friction" in condition:
+        mu = condition["chamfer_friction"]
+        overrides["sleeve.ring_chamfer_friction"] = mu
+        overrides["sleeve.dog_chamfer_friction"] = mu
+    return with_overrides(params, overrides) if overrides else params
+
+
+def engaging_with(calibration: TcuConfig, strategy: str) -> TcuConfig:
+    """``calibration`` with ``strategy.engage = strategy``."""
+    return dataclasses.replace(
+        calibration, strategy=dataclasses.replace(calibration.strategy, engage=strategy)
+    )
+
+
+def with_gains(calibration: TcuConfig, strategy: str, gains: dict[str, float]) -> TcuConfig:
+    """``calibration`` with ``gains`` in the strategy's section (validated: TcuConfigError)."""
+    document = dataclasses.asdict(calibration)
+    section, _ = TUNABLE[strategy]
+    document["strategy"][section].update(gains)
+    return config_from_mapping(document)
+
+
+@dataclass(frozen=True)
+class ShiftPoint:
+    """One engagement: plant parameters and TCU calibration (as dicts, picklable), strategy,
+    condition."""
+
+    params: dict[str, Any]
+    calibration: dict[str, Any]
+    strategy: str
+    condition: tuple[tuple[str, float], ...]
+
+    def key(self) -> str:
+        text = json.dumps(
+            {
+                "kind": "controller-engagement",
+                "params": self.params,
+                "calibration": self.calibration,
+                "strategy": self.strategy,
+                "condition": [list(c) for c in self.condition],
+            },
+            sort_keys=True,
+            separators=(",", ":"),
+        )
+        return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def run_shift_point(point: ShiftPoint) -> dict[str, Any]:
+    condition = dict(point.condition)
+    params = condition_params(params_from_dict(point.params), condition)
+    calibration = config_from_mapping(point.calibration)
+    metrics = run_controller_engagement(
+        point.strategy,
+        params,
+        calibration,
+        speed_difference_rpm=condition.get("speed_difference_rpm", 30.0),
+    ).metrics
+    return metrics.as_dict()
+
+
+class Evaluator:
+    """Runs shift points in parallel, through the results store when there is one."""
+
+    def __init__(
+        self,
+        workers: int,
+        scheduler: str | None = None,
+        store: ResultStore | None = None,
+        progress: Callable[[int], None] | None = None,
+    ) -> None:
+        self.workers = workers
+        self.scheduler = scheduler
+        self.store = store
+        self.progress = progress
+        self.ran = 0
+        self._pool: Any = None
+
+    def __enter__(self) -> Evaluator:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+
+    def run(self, points: Sequence[ShiftPoint]) -> list[dict[str, Any]]:
+        keys = [p.key() for p in points]
+        results: list[dict[str, Any] | None] = [None] * len(points)
+        todo: list[int] = []
+        for i, key in enumerate(keys):
+            if self.store is not None and key in self.store:
+                results[i] = dict(self.store.metrics[key])
+            else:
+                todo.append(i)
+
+        def finished(slot: int, metrics: dict[str, Any]) -> None:
+            i = todo[slot]
+            results[i] = metrics
+            self.ran += 1
+            if self.store is not None:
+                self.store.add(keys[i], points[i].strategy, metrics)
+            if self.progress:
+                self.progress(1)
+
+        batch = [points[i] for i in todo]
+        if self._pool is None and not self.scheduler and self.workers > 1 and len(batch) > 1:
+            from concurrent.futures import ProcessPoolExecutor
+
+            self._pool = ProcessPoolExecutor(max_workers=self.workers)  # kept for all batches
+        run_each(
+            run_shift_point,
+            batch,
+            finished,
+            workers=self.workers,
+            scheduler=self.scheduler,
+            executor=self._pool,
+        )
+        return [r if r is not None else {} for r in results]
+
+
+def _ratio_or(value: float, reference: float, fallback: float) -> float:
+    if math.isfinite(value) and math.isfinite(reference) and reference > 0:
+        return value / reference
+    return fallback
+
+
+def objective_terms(
+    runs: Sequence[dict[str, Any]],
+    fuzzy: Sequence[dict[str, Any]],
+    constant: Sequence[dict[str, Any]],
+) -> dict[str, float]:
+    """The objective (module docstring) and its parts, over matching lists of runs."""
+    jerk_terms, late_terms, missed = [], [], 0
+    for run, f, c in zip(runs, fuzzy, constant, strict=True):
+        if not run.get("engaged"):
+            missed += 1
+            jerk_terms.append(3.0)
+            late_terms.append(1.0)
+            continue
+        jerk_terms.append(_ratio_or(run["jerk_max_m_s3"], f["jerk_max_m_s3"], 3.0))
+        late_terms.append(max(0.0, _ratio_or(run["t_s_s"], c["t_s_s"], 2.0) - 1.0))
+    n = max(1, len(runs))
+    jerk_ratio = sum(jerk_terms) / n
+    lateness = sum(late_terms) / n
+    not_engaged = missed / n
+    return {
+        "objective": jerk_ratio + T_S_PENALTY * lateness + NOT_ENGAGED_PENALTY * not_engaged,
+        "jerk_ratio": jerk_ratio,
+        "t_s_lateness": lateness,
+        "not_engaged": not_engaged,
+    }
+
+
+@dataclass
+class TuningResult:
+    strategy: str
+    gains: dict[str, float]
+    calibration: TcuConfig
+    objective: dict[str, float]
+    start_objective: dict[str, float]
+    history: list[float]  # best objective after each generation
+    evaluations: int
+    shifts_run: int
+    elapsed_s: float
+
+
+def tune(
+    strategy: str,
+    params: PlantParams,
+    base: TcuConfig,
+    evaluator: Evaluator,
+    *,
+    conditions: Sequence[dict[str, float]],
+    generations: int = 12,
+    population: int = 6,
+    seed: int = 1,
+    log: Callable[[str], None] = lambda s: None,
+) -> TuningResult:
+    """Differential evolution of ``strategy``'s gains over ``conditions``."""
+    from scipy.optimize import differential_evolution
+
+    section, bounds = TUNABLE[strategy]
+    names = list(bounds)
+    params_dict = params_to_dict(params)
+    conds = [tuple(sorted(c.items())) for c in conditions]
+
+    def points_for(name: str, calibration: TcuConfig) -> list[ShiftPoint]:
+        cal = dataclasses.asdict(calibration)
+        return [ShiftPoint(params_dict, cal, name, c) for c in conds]
+
+    started = time.perf_counter()
+    reference = evaluator.run(points_for("fuzzy-dual-pi", base) + points_for("constant", base))
+    fuzzy, constant = reference[: len(conds)], reference[len(conds) :]
+
+    def gains_of(unit_vector: Sequence[float]) -> dict[str, float]:
+        return {n: bounds[n].at(float(u)) for n, u in zip(names, unit_vector, strict=True)}
+
+    def calibration_of(unit_vector: Sequence[float]) -> TcuConfig:
+        return with_gains(base, strategy, gains_of(unit_vector))
+
+    def batch(_: Any, population_units: Any) -> list[float]:
+        vectors = [list(v) for v in population_units]
+        points: list[ShiftPoint] = []
+        for v in vectors:
+            points += points_for(strategy, calibration_of(v))
+        runs = evaluator.run(points)
+        values = []
+        for i in range(len(vectors)):
+            chunk = runs[i * len(conds) : (i + 1) * len(conds)]
+            values.append(objective_terms(chunk, fuzzy, constant)["objective"])
+        return values
+
+    start_runs = evaluator.run(points_for(strategy, base))
+    start = objective_terms(start_runs, fuzzy, constant)
+    log(f"  start ({strategy}, calibration gains): objective {start['objective']:.4f}")
+    history: list[float] = []
+
+    def report(intermediate_result: Any) -> None:
+        history.append(float(intermediate_result.fun))
+        log(f"  generation {len(history)}: best objective {history[-1]:.4f}")
+
+    found = differential_evolution(
+        lambda v: batch(None, [v])[0],
+        [(0.0, 1.0)] * len(names),
+        maxiter=generations,
+        popsize=population,
+        seed=seed,
+        polish=False,
+        updating="deferred",
+        workers=batch,
+        callback=report,
+        init="latinhypercube",
+        tol=0.0,
+    )
+    gains = gains_of(found.x)
+    tuned = engaging_with(with_gains(base, strategy, gains), strategy)
+    best = objective_terms(evaluator.run(points_for(strategy, tuned)), fuzzy, constant)
+    if best["objective"] > start["objective"]:  # never hand back worse than the start
+        tuned = engaging_with(base, strategy)
+        gains = {n: float(getattr(getattr(base.strategy, section), n)) for n in names}
+        best = start
+    return TuningResult(
+        strategy,
+        gains,
+        tuned,
+        best,
+        start,
+        history,
+        int(found.nfev),
+        evaluator.ran,
+        time.perf_counter() - started,
+    )
+
+
+def compare(
+    candidates: dict[str, tuple[str, TcuConfig]],
+    params: PlantParams,
+    evaluator: Evaluator,
+    conditions: Sequence[dict[str, float]],
+) -> dict[str, list[dict[str, Any]]]:
+    """Each named (strategy, calibration) on every condition."""
+    params_dict = params_to_dict(params)
+    conds = [tuple(sorted(c.items())) for c in conditions]
+    points, names = [], []
+    for label, (strategy, calibration) in candidates.items():
+        cal = dataclasses.asdict(calibration)
+        points += [ShiftPoint(params_dict, cal, strategy, c) for c in conds]
+        names.append(label)
+    runs = evaluator.run(points)
+    return {label: runs[i * len(conds) : (i + 1) * len(conds)] for i, label in enumerate(names)}
+
+
+def _p95(values: Sequence[float]) -> float:
+    finite = [v for v in values if math.isfinite(v)]
+    return float(np.percentile(finite, 95)) if finite else math.nan
+
+
+def acceptance_report(
+    nominal: dict[str, list[dict[str, Any]]], validation: dict[str, list[dict[str, Any]]]
+) -> dict[str, Any]:
+    tuned, fuzzy, constant = (nominal[k][0] for k in ("tuned", "fuzzy", "constant"))
+    p95 = {k: _p95([r.get("jerk_max_m_s3", math.nan) for r in v]) for k, v in validation.items()}
+    engaged = {k: sum(bool(r.get("engaged")) for r in v) for k, v in validation.items()}
+    return {
+        "nominal": {
+            k: {m: nominal[k][0].get(m) for m in ("t_s_s", "jerk_max_m_s3", "work_j", "engaged")}
+            for k in nominal
+        },
+        "nominal_jerk_ratio_to_fuzzy": tuned["jerk_max_m_s3"] / fuzzy["jerk_max_m_s3"],
+        "nominal_jerk_at_most_0.85_fuzzy": tuned["jerk_max_m_s3"] <= 0.85 * fuzzy["jerk_max_m_s3"],
+        "nominal_t_s_at_most_constant": tuned["t_s_s"] <= constant["t_s_s"],
+        "validation_conditions": len(validation["tuned"]),
+        "validation_engaged": engaged,
+        "validation_p95_jerk": p95,
+        "validation_p95_jerk_below_fuzzy": p95["tuned"] < p95["fuzzy"],
+    }
+
+
+def write_calibration(calibration: TcuConfig, path: Path, header: str) -> None:
+    import tomli_w
+
+    text = tomli_w.dumps(dataclasses.asdict(calibration))
+    path.write_text("".join(f"# {line}\n" for line in header.splitlines()) + text)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("strategy", choices=STRATEGY_NAMES, help="the strategy to tune")
+    parser.add_argument("--params", type=Path, help="plant parameter TOML (default: shipped)")
+    parser.add_argument(
+        "--tcu-config", type=Path, help="TCU calibration to start from (default: Table 9 gains)"
+    )
+    parser.add_argument(
+        "--conditions", type=int, default=12, help="conditions per candidate (default 12)"
+    )
+    parser.add_argument(
+        "--generations", type=int, default=12, help="differential-evolution generations (12)"
+    )
+    parser.add_argument(
+        "--population",
+        type=int,
+        default=6,
+        help="population per searched parameter (scipy's popsize, default 6)",
+    )
+    parser.add_argument("--seed", type=int, default=1, help="seed of search and conditions")
+    parser.add_argument(
+        "--validate",
+        type=int,
+        default=200,
+        help="random conditions for the robustness check afterwards (default 200; 0: skip)",
+    )
+    parser.add_argument("--write", type=Path, help="write the tuned TCU calibration TOML here")
+    parser.add_argument("--json", action="store_true", help="print the report as JSON")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        metavar="DIR",
+        help="write the report JSON, the validation runs as CSV and plots (convergence, "
+        "jerk and t_s over the validation conditions)",
+    )
+    parser.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    parser.add_argument(
+        "--results",
+        type=Path,
+        metavar="FILE",
+        help="store every shift as it finishes; rerunning with the same file resumes",
+    )
+    parser.add_argument(
+        "--scheduler",
+        default=os.environ.get("PLANT_SIM_SCHEDULER") or None,
+        metavar="ADDRESS",
+        help="Dask scheduler address or 'local' (default: $PLANT_SIM_SCHEDULER, else local "
+        "processes)",
+    )
+    parser.add_argument("--no-progress", action="store_true")
+
+
+def run(args: argparse.Namespace) -> int:
+    from plant_sim.cli import UserError
+    from plant_sim.cluster import ClusterError
+
+    for flag in ("conditions", "generations", "population"):
+        if getattr(args, flag) < 1:
+            raise UserError(f"--{flag} must be >= 1")
+    if args.validate < 0 or (args.workers is not None and args.workers < 1):
+        raise UserError("--validate must be >= 0 and --workers >= 1")
+    try:
+        params = load_params(args.params)
+        base = load_config(args.tcu_config)
+        store = ResultStore(args.results) if args.results is not None else None
+    except (ParameterError, TcuConfigError, StoreError) as exc:
+        raise UserError(str(exc)) from None
+
+    def say(line: str) -> None:
+        if not args.json:
+            print(line, flush=True)
+
+    conditions = sample_conditions(args.conditions, args.seed)
+    workers = args.workers or os.cpu_count() or 1
+    bar = None
+    if not args.no_progress and not args.json and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(desc=f"tune {args.strategy}", unit="shift", file=sys.stderr)
+    try:
+        with Evaluator(workers, args.scheduler, store, bar.update if bar else None) as ev:
+            say(
+                f"tuning {args.strategy}: {len(TUNABLE[args.strategy][1])} parameters, "
+                f"{len(conditions)} conditions, {args.generations} generations"
+            )
+            result = tune(
+                args.strategy,
+                params,
+                base,
+                ev,
+                conditions=conditions,
+                generations=args.generations,
+                population=args.population,
+                seed=args.seed,
+                log=say,
+            )
+            nominal = compare(
+                {
+                    "tuned": (args.strategy, result.calibration),
+                    "fuzzy": ("fuzzy-dual-pi", base),
+                    "constant": ("constant", base),
+                },
+                params,
+                ev,
+                [NOMINAL_CONDITION],
+            )
+            validation: dict[str, list[dict[str, Any]]] = {k: [] for k in nominal}
+            if args.validate:
+                validation = compare(
+                    {
+                        "tuned": (args.strategy, result.calibration),
+                        "fuzzy": ("fuzzy-dual-pi", base),
+                    },
+                    params,
+                    ev,
+                    sample_conditions(args.validate, args.seed + 1000),
+                )
+    except (ClusterError, OSError) as exc:
+        raise UserError(str(exc)) from None
+    finally:
+        if bar:
+            bar.close()
+    report: dict[str, Any] = {
+        "strategy": args.strategy,
+        "gains": result.gains,
+        "objective": result.objective,
+        "start_objective": result.start_objective,
+        "generations": len(result.history),
+        "history": result.history,
+        "candidates_evaluated": result.evaluations,
+        "shifts_run": result.shifts_run,
+        "seconds": round(result.elapsed_s, 1),
+        "conditions": conditions,
+        "condition_ranges": CONDITION_RANGES,
+    }
+    if args.validate:
+        report["acceptance"] = acceptance_report(nominal, validation)
+    if args.write is not None:
+        header = (
+            f"TCU calibration tuned by `plant-sim tune {args.strategy}` "
+            f"(seed {args.seed}, {len(conditions)} conditions, {len(result.history)} generations)\n"
+            f"objective {result.objective['objective']:.4f} "
+            f"(start {result.start_objective['objective']:.4f}); see docs/model.md"
+        )
+        try:
+            write_calibration(result.calibration, args.write, header)
+        except OSError as exc:
+            raise UserError(f"cannot write {args.write}: {exc}") from None
+    written = write_outputs(report, validation, args.out) if args.out is not None else []
+    if args.json:
+        print(json.dumps(report, indent=2, default=float))
+        return 0
+    print(format_report(report))
+    for path in written:
+        print(f"  wrote {path}")
+    if args.write is not None:
+        print(f"  wrote {args.write} (strategy.engage = {args.strategy!r})")
+    return 0
+
+
+def write_outputs(
+    report: dict[str, Any], validation: dict[str, list[dict[str, Any]]], out_dir: Path
+) -> list[Path]:
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    path = out_dir / "tune_report.json"
+    path.write_text(json.dumps(report, indent=2, default=float))
+    written.append(path)
+    if validation.get("tuned"):
+        path = out_dir / "tune_validation.csv"
+        with open(path, "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(
+                ("candidate", "condition", "t_s_s", "jerk_max_m_s3", "work_j", "engaged")
+            )
+            for name, runs in validation.items():
+                for index, r in enumerate(runs):
+                    writer.writerow(
+                        (name, index, r["t_s_s"], r["jerk_max_m_s3"], r["work_j"], r["engaged"])
+                    )
+        written.append(path)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    axes[0].plot(range(1, len(report["history"]) + 1), report["history"], marker="o")
+    axes[0].set_xlabel("generation")
+    axes[0].set_ylabel("best objective")
+    axes[0].set_title(f"tune {report['strategy']}", fontsize=9)
+    for name, runs in validation.items():
+        jerk = [r["jerk_max_m_s3"] for r in runs if r.get("engaged")]
+        t_s = [r["t_s_s"] for r in runs if r.get("engaged")]
+        if jerk:
+            axes[1].hist(jerk, bins=30, alpha=0.5, label=name)
+            axes[2].hist(t_s, bins=30, alpha=0.5, label=name)
+    axes[1].set_xlabel("max |jerk| [m/s^3]")
+    axes[2].set_xlabel("t_s [s]")
+    for ax in axes[1:]:
+        ax.set_ylabel("conditions")
+        ax.legend(fontsize=8)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    path = out_dir / "tune.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    written.append(path)
+    return written
+
+
+def format_report(report: dict[str, Any]) -> str:
+    o, s = report["objective"], report["start_objective"]
+    lines = [
+        f"tuned {report['strategy']}: objective {o['objective']:.4f} (start {s['objective']:.4f})"
+        f"; jerk / fuzzy {o['jerk_ratio']:.3f}, t_s lateness {o['t_s_lateness']:.3f}, "
+        f"not engaged {o['not_engaged']:.0%}",
+        f"  {report['candidates_evaluated']} candidates, {report['shifts_run']} shifts run, "
+        f"{report['seconds']} s",
+        "  gains: " + ", ".join(f"{k} = {v:.6g}" for k, v in report["gains"].items()),
+    ]
+    acc = report.get("acceptance")
+    if acc:
+        lines.append("  nominal point (30 rpm, shipped plant):")
+        for name, m in acc["nominal"].items():
+            lines.append(
+                f"    {name:>8}: t_s {m['t_s_s']:.4f} s, max|jerk| {m['jerk_max_m_s3']:.3f} "
+                f"m/s^3, W {m['work_j']:.3f} J"
+            )
+        lines.append(
+            f"  jerk tuned / fuzzy {acc['nominal_jerk_ratio_to_fuzzy']:.3f} (target <= 0.85: "
+            f"{'met' if acc['nominal_jerk_at_most_0.85_fuzzy'] else 'not met'}); t_s <= "
+            f"constant's: {'met' if acc['nominal_t_s_at_most_constant'] else 'not met'}"
+        )
+        p95 = acc["validation_p95_jerk"]
+        lines.append(
+            f"  {acc['validation_conditions']} random conditions: p95 max|jerk| tuned "
+            f"{p95['tuned']:.3f}, fuzzy {p95['fuzzy']:.3f} "
+            f"({'below' if acc['validation_p95_jerk_below_fuzzy'] else 'not below'}); engaged "
+            + ", ".join(f"{k} {v}" for k, v in acc["validation_engaged"].items())
+        )
+    return "\n".join(lines)

@@ -1,0 +1,65 @@
+"""Run one function over many items: in this process, on local worker processes, or on a Dask
+cluster. Results are handed over as they finish, so callers can store each one at once."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Range:
+    """A searched or sampled value's range; log-uniform if ``log``."""
+
+    lo: float
+    hi: float
+    log: bool = False
+
+    def at(self, unit: float) -> float:
+        """The value at ``unit`` in [0, 1] of the range (clipped to it)."""
+        import math
+
+        unit = min(1.0, max(0.0, unit))
+        if self.log:
+            return math.exp(math.log(self.lo) + unit * (math.log(self.hi) - math.log(self.lo)))
+        return self.lo + unit * (self.hi - self.lo)
+
+
+def run_each(
+    fn: Callable[[Any], Any],
+    items: Sequence[Any],
+    on_result: Callable[[int, Any], None],
+    *,
+    workers: int,
+    scheduler: str | None = None,
+    executor: Executor | None = None,
+) -> None:
+    """``on_result(index, fn(items[index]))`` for every item, in completion order.
+
+    ``scheduler``: a Dask scheduler address or ``"local"`` (:mod:`plant_sim.cluster`);
+    otherwise ``executor`` if given, else a process pool of ``workers`` (in this process for
+    one worker or one item). An exception raised by ``fn`` is raised here; what has not
+    started yet is cancelled.
+    """
+    if scheduler:
+        from plant_sim.cluster import run_on_dask
+
+        run_on_dask(fn, items, scheduler, workers, on_result)
+        return
+    if executor is None and (workers <= 1 or len(items) <= 1):
+        for index, item in enumerate(items):
+            on_result(index, fn(item))
+        return
+    own = executor is None
+    pool = executor or ProcessPoolExecutor(max_workers=min(workers, len(items)))
+    futures = {pool.submit(fn, item): index for index, item in enumerate(items)}
+    try:
+        for future in as_completed(futures):
+            on_result(futures[future], future.result())
+    finally:
+        for future in futures:
+            future.cancel()
+        if own:
+            pool.shutdown(cancel_futures=True)
