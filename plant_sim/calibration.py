@@ -201,8 +201,10 @@ def evaluate(
     rows: Sequence[MeasuredRow],
     workers: int | None = None,
     jerk: JerkEvaluation = DEFAULT_JERK,
+    scheduler: str | None = None,
 ) -> list[CellReport]:
-    """Simulate every distinct condition once and report each runnable row's model value."""
+    """Simulate every distinct condition once and report each runnable row's model value
+    (on a Dask cluster if ``scheduler`` is a scheduler address or "local")."""
     runnable = [r for r in rows if r.runnable]
     keys: list[tuple[Any, ...]] = []
     for r in runnable:
@@ -210,7 +212,7 @@ def evaluate(
             keys.append(r.condition_key())
     base = params_to_dict(params)
     specs = [PointSpec(base, k[0], k[1], k[2], k[3], k[4], jerk=jerk) for k in keys]
-    results = dict(zip(keys, map_points(specs, workers), strict=True))
+    results = dict(zip(keys, map_points(specs, workers, scheduler=scheduler), strict=True))
     out = []
     for r in runnable:
         res = results[r.condition_key()]
@@ -249,6 +251,7 @@ def fit(
     jerk: JerkEvaluation = DEFAULT_JERK,
     log: Callable[[str], None] | None = None,
     method: str = "least_squares",
+    scheduler: str | None = None,
 ) -> FitResult:
     """Fit ``free`` parameters (log-scaled, bounded) to the fit rows, minimising the sum of
     squared relative errors: ``method`` "least_squares" (scipy trf, finite differences) or
@@ -273,7 +276,7 @@ def fit(
     def fun(x: np.ndarray) -> np.ndarray:
         nonlocal n_eval
         n_eval += 1
-        res = residuals(evaluate(with_x(x), fit_rows, workers, jerk))
+        res = residuals(evaluate(with_x(x), fit_rows, workers, jerk, scheduler))
         if log:
             vals = ", ".join(
                 f"{f.name.split('.')[-1]}={math.exp(v):.4g}" for f, v in zip(free, x, strict=True)
@@ -312,7 +315,7 @@ def fit(
         x_try, cost_try = res.x, float(res.fun)
     x_best = x_try if cost_try <= float(np.sum(r0**2)) else x0
     best = with_x(x_best)
-    cells = evaluate(best, rows, workers, jerk)
+    cells = evaluate(best, rows, workers, jerk, scheduler)
     return FitResult(
         best,
         {f.name: float(math.exp(v)) for f, v in zip(free, x_best, strict=True)},

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -58,6 +59,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="acceleration sample rate for jerk (default 1000)",
     )
     parser.add_argument(
+        "--scheduler",
+        default=os.environ.get("PLANT_SIM_SCHEDULER") or None,
+        metavar="ADDRESS",
+        help="run the simulations on a Dask distributed cluster: a scheduler address or "
+        "'local' (default: $PLANT_SIM_SCHEDULER, else local processes)",
+    )
+    parser.add_argument(
         "--report-only",
         action="store_true",
         help="no fit: only print each cell's error for --params",
@@ -89,8 +97,13 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UserError(f"jerk evaluation: {exc}") from None
     t0 = time.perf_counter()
+    from plant_sim.cluster import ClusterError
+
     if args.report_only:
-        cells = cal.evaluate(params, rows, args.workers, jerk)
+        try:
+            cells = cal.evaluate(params, rows, args.workers, jerk, args.scheduler)
+        except ClusterError as exc:
+            raise UserError(str(exc)) from None
         print(cal.format_report(cells, rows))
         return 0
     print(
@@ -107,8 +120,9 @@ def run(args: argparse.Namespace) -> int:
             method=args.method,
             log=print,
             jerk=jerk,
+            scheduler=args.scheduler,
         )
-    except cal.DataError as exc:
+    except (cal.DataError, ClusterError) as exc:
         raise UserError(str(exc)) from None
     print(
         f"rms relative error {result.cost_start:.4f} -> {result.cost_end:.4f} "

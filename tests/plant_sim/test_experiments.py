@@ -158,3 +158,18 @@ def test_calibrate_jerk_cutoff_is_one_setting_and_bad_values_are_one_line(capsys
     assert main(["calibrate", "--report-only", "--jerk-cutoff-hz", "900"]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "cutoff_hz" in err
+
+
+def test_calibration_passes_the_scheduler_to_the_runner(monkeypatch, params) -> None:
+    seen = []
+    real = cal.map_points
+
+    def spy(specs, workers=None, progress=None, executor=None, *, store=None, scheduler=None):
+        seen.append(scheduler)
+        return real(specs, 1)
+
+    monkeypatch.setattr(cal, "map_points", spy)
+    rows = [r for r in cal.load_measured() if r.table == "T6" and r.metric == "t_s_s"][:1]
+    cells = cal.evaluate(params, rows, workers=1, scheduler="tcp://cluster:8786")
+    assert seen == ["tcp://cluster:8786"]
+    assert math.isfinite(cells[0].model)
