@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from cosim.controllers import run_controller_engagement
+from plant_sim.cluster import add_scheduler_argument
 from plant_sim.params import (
     ParameterError,
     PlantParams,
@@ -479,13 +480,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="store every shift as it finishes; rerunning with the same file resumes",
     )
-    parser.add_argument(
-        "--scheduler",
-        default=os.environ.get("PLANT_SIM_SCHEDULER") or None,
-        metavar="ADDRESS",
-        help="Dask scheduler address or 'local' (default: $PLANT_SIM_SCHEDULER, else local "
-        "processes)",
-    )
+    add_scheduler_argument(parser, "the shifts")
     parser.add_argument("--no-progress", action="store_true")
 
 

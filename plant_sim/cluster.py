@@ -9,10 +9,25 @@ same path as a remote cluster without one.
 
 from __future__ import annotations
 
+import argparse
+import os
 from collections.abc import Callable, Sequence
 from typing import Any
 
 LOCAL = "local"
+SCHEDULER_ENV = "PLANT_SIM_SCHEDULER"
+
+
+def add_scheduler_argument(parser: argparse.ArgumentParser, what: str = "the points") -> None:
+    """``--scheduler ADDRESS``, the same on every command that runs many simulations."""
+    parser.add_argument(
+        "--scheduler",
+        default=os.environ.get(SCHEDULER_ENV) or None,
+        metavar="ADDRESS",
+        help=f"run {what} on a Dask distributed cluster: a scheduler address such as "
+        "tcp://10.0.0.5:8786, or 'local' for a local cluster of --workers processes "
+        f"(default: ${SCHEDULER_ENV}, else local processes without Dask)",
+    )
 
 
 class ClusterError(RuntimeError):

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import os
 import time
 from pathlib import Path
 
 from plant_sim.cli import UserError
+from plant_sim.cluster import add_scheduler_argument
 
 NAME = "calibrate"
 HELP = "fit free plant parameters (scipy.optimize) to a table of measured shift results"
@@ -58,13 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=1000.0,
         help="acceleration sample rate for jerk (default 1000)",
     )
-    parser.add_argument(
-        "--scheduler",
-        default=os.environ.get("PLANT_SIM_SCHEDULER") or None,
-        metavar="ADDRESS",
-        help="run the simulations on a Dask distributed cluster: a scheduler address or "
-        "'local' (default: $PLANT_SIM_SCHEDULER, else local processes)",
-    )
+    add_scheduler_argument(parser, "the simulations")
     parser.add_argument(
         "--report-only",
         action="store_true",

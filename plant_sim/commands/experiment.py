@@ -5,12 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 import time
 from pathlib import Path
 
 from plant_sim.cli import UserError
+from plant_sim.cluster import add_scheduler_argument
 
 NAME = "experiment"
 HELP = (
@@ -54,14 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="keep every finished point in this JSON-lines file as it arrives; a rerun with "
         "the same file takes the stored points and runs only the missing ones (resume)",
     )
-    parser.add_argument(
-        "--scheduler",
-        default=os.environ.get("PLANT_SIM_SCHEDULER") or None,
-        metavar="ADDRESS",
-        help="run the points on a Dask distributed cluster: a scheduler address such as "
-        "tcp://10.0.0.5:8786, or 'local' for a local cluster of --workers processes "
-        "(default: $PLANT_SIM_SCHEDULER, else local processes without Dask)",
-    )
+    add_scheduler_argument(parser, "the points")
     parser.add_argument(
         "--jerk-rate-hz",
         type=float,
