@@ -128,7 +128,7 @@ def _enum_attribute(db_dbc: Any, message: Any, name: str) -> str | None:
 class _TxPlan:
     """Precomputed encoding data of one message."""
 
-    __slots__ = ("clamps", "defaults", "e2e", "message", "spec")
+    __slots__ = ("clamps", "conversions", "defaults", "e2e", "message", "spec")
 
     def __init__(self, spec: MessageSpec, message: Any) -> None:
         self.spec = spec
@@ -138,6 +138,7 @@ class _TxPlan:
         self.clamps: dict[str, tuple[float, float, bool]] = {
             s.name: (s.minimum, s.maximum, s.is_integer) for s in spec.signals
         }
+        self.conversions: dict[str, Any] = {s.name: s.conversion for s in message.signals}
 
 
 class Codec:
@@ -396,6 +397,25 @@ class Codec:
             dlc=spec.length,
             data=payload,
         )
+
+    def as_carried(self, message_name: str, values: Mapping[str, Any]) -> dict[str, SignalValue]:
+        """``values`` as a receiver decodes them after :meth:`encode_payload`: clamped to
+        each signal's range (NaN: the initial value) and rounded to its resolution.
+
+        The same clamp and the same cantools scaling conversions as encode and decode, without
+        packing bytes, CRC or counter: for simulations that couple both sides directly and
+        must see exactly what the bus would carry (``tests/can_io/test_dbc.py`` checks it
+        against the full round trip).
+        """
+        plan = self._plan(message_name)
+        merged = self._clamped_values(plan, values)
+        conversions = plan.conversions
+        out: dict[str, SignalValue] = {}
+        for name in values:
+            conversion = conversions[name]
+            raw = conversion.numeric_scaled_to_raw(merged[name])
+            out[name] = conversion.raw_to_scaled(raw, decode_choices=False)
+        return out
 
     def decode_payload(self, message_name: str, data: bytes | bytearray) -> dict[str, SignalValue]:
         """Decode one payload of ``message_name`` to physical values (no E2E check)."""

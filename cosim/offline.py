@@ -83,8 +83,8 @@ def _cycle_ticks(codec: Codec, message_name: str) -> int:
 def on_the_bus(codec: Codec, message_name: str, signals: dict[str, float]) -> dict[str, float]:
     """``signals`` of ``message_name`` as the DBC carries them (rounded to each signal's
     resolution, clamped to its range)."""
-    decoded = codec.decode_payload(message_name, codec.encode_payload(message_name, signals, 0))
-    return {name: float(decoded[name]) for name in signals}
+    carried = codec.as_carried(message_name, signals)
+    return {name: float(carried[name]) for name in signals}
 
 
 def _as_encoded(codec: Codec, message_name: str, fields: dict[str, str], values: _T) -> _T:

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import cantools
+import numpy as np
 import pytest
 
 from can_io import DEFAULT_DBC_PATH, Codec, ContractError
@@ -241,3 +242,36 @@ def test_codec_is_the_only_package_module_importing_cantools() -> None:
             if "import cantools" in text or "from cantools" in text:
                 offenders.append(str(path.relative_to(root)))
     assert offenders == []
+
+
+def test_as_carried_equals_the_full_encode_decode_round_trip(codec: Codec) -> None:
+    """The shortcut for directly coupled simulations gives exactly what a receiver decodes:
+    every application signal of every message, at random, boundary, out-of-range and NaN
+    values."""
+    rng = np.random.default_rng(7)
+    for name, spec in codec.messages.items():
+        names = spec.application_signal_names
+        for _ in range(40):
+            values: dict[str, float] = {}
+            for sig in spec.signals:
+                if sig.name not in names:
+                    continue
+                lo = sig.minimum if math.isfinite(sig.minimum) else -1e6
+                hi = sig.maximum if math.isfinite(sig.maximum) else 1e6
+                span = hi - lo
+                values[sig.name] = float(
+                    rng.choice(
+                        [
+                            rng.uniform(lo, hi),
+                            lo,
+                            hi,
+                            lo - 0.1 * span - 1.0,
+                            hi + 0.1 * span + 1.0,
+                            math.nan,
+                            rng.uniform(lo, hi) + 1e-9,
+                        ]
+                    )
+                )
+            decoded = codec.decode_payload(name, codec.encode_payload(name, values, 0))
+            carried = codec.as_carried(name, values)
+            assert carried == {s: decoded[s] for s in values}, (name, values)
