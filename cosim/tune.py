@@ -55,7 +55,7 @@ from plant_sim.params import (
     with_overrides,
 )
 from plant_sim.runner import Range, run_each
-from plant_sim.sweep_store import ResultStore, StoreError
+from plant_sim.sweep_store import ResultStore, StoreError, code_fingerprint
 from tcu.config import STRATEGY_NAMES, TcuConfig, TcuConfigError, config_from_mapping, load_config
 
 NAME = "tune"
@@ -157,6 +157,16 @@ def with_gains(calibration: TcuConfig, strategy: str, gains: dict[str, float]) -
     return config_from_mapping(document)
 
 
+# besides the plant's sources, the code of the closed loop decides a shift's result
+_CONTROL_SOURCES = tuple(
+    str(path)
+    for path in (
+        Path(__file__).with_name("controllers.py"),
+        *sorted((Path(__file__).resolve().parent.parent / "tcu" / "control").glob("*.py")),
+    )
+)
+
+
 @dataclass(frozen=True)
 class ShiftPoint:
     """One engagement: plant parameters and TCU calibration (as dicts, picklable), strategy,
@@ -171,6 +181,7 @@ class ShiftPoint:
         text = json.dumps(
             {
                 "kind": "controller-engagement",
+                "code": code_fingerprint(_CONTROL_SOURCES),
                 "params": self.params,
                 "calibration": self.calibration,
                 "strategy": self.strategy,

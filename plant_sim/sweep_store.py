@@ -2,10 +2,11 @@
 
 A sweep writes one JSON line per finished point to a results file as soon as the point is back
 (flushed and fsynced), keyed by a hash of everything that decides the point's physics: the
-parameter set, synchronizer, run kind, speed difference, force, overrides and the jerk
-evaluation. Labels and the swept value's display are not part of the key. Re-running the same
-sweep with the same file takes the stored points and simulates only the missing ones, so a
-crashed or interrupted sweep resumes and nothing is recomputed.
+parameter set, synchronizer, run kind, speed difference, force, overrides, the jerk
+evaluation, and a fingerprint of the model's source files (a file written by another version
+of the model is not reused). Labels and the swept value's display are not part of the key.
+Re-running the same sweep with the same file takes the stored points and simulates only the
+missing ones, so a crashed or interrupted sweep resumes and nothing is recomputed.
 
 Traces (the time series behind ``--out`` plots) are kept beside the file, one compressed
 ``.npz`` per point in ``<results>.traces/``, only when a sweep asks for them; a stored point
@@ -33,6 +34,22 @@ if TYPE_CHECKING:
     from plant_sim.experiments import PointSpec
 
 FORMAT = 1
+# the source files whose code decides a point's result: a results file written by another
+# version of them is not reused (its points run again)
+_PHYSICS_SOURCES = ("model.py", "plant.py", "driver.py", "metrics.py", "params.py")
+_FINGERPRINTS: dict[tuple[str, ...], str] = {}
+
+
+def code_fingerprint(paths: tuple[str, ...] = ()) -> str:
+    """Hash of the plant's physics sources (and of ``paths``, e.g. controller code)."""
+    key = paths
+    if key not in _FINGERPRINTS:
+        here = Path(__file__).resolve().parent
+        digest = hashlib.sha256()
+        for path in (*(here / name for name in _PHYSICS_SOURCES), *map(Path, paths)):
+            digest.update(Path(path).read_bytes())
+        _FINGERPRINTS[key] = digest.hexdigest()[:16]
+    return _FINGERPRINTS[key]
 
 
 class StoreError(ValueError):
@@ -43,6 +60,7 @@ def point_key(spec: PointSpec) -> str:
     """Stable hash of what determines a point's result (hex, 24 characters)."""
     physics = {
         "format": FORMAT,
+        "code": code_fingerprint(),
         "params": spec.params,
         "synchronizer": spec.synchronizer,
         "run": spec.run,

@@ -134,3 +134,12 @@ def test_a_local_dask_cluster_gives_the_same_results_as_local_processes() -> Non
 def test_an_unreachable_scheduler_is_one_clear_error() -> None:
     with pytest.raises(ClusterError, match=r"cannot reach the Dask scheduler at 'tcp://127"):
         run_on_dask(len, [[1]], "tcp://127.0.0.1:9", 1, lambda i, r: None, connect_timeout_s=1)
+
+
+def test_a_change_of_the_model_code_changes_every_key(monkeypatch) -> None:
+    from plant_sim import sweep_store
+
+    spec = _specs()[0]
+    before = point_key(spec)
+    monkeypatch.setitem(sweep_store._FINGERPRINTS, (), "another-model-version")
+    assert point_key(spec) != before
