@@ -327,7 +327,11 @@ def run_experiment(args: argparse.Namespace, params: PlantParams, jerk: JerkEval
     else:
         print(format_table(rows))
     if args.out is not None:
-        for path in write_outputs(runs, rows, args.out):
+        try:
+            written = write_outputs(runs, rows, args.out)
+        except OSError as exc:
+            raise UserError(f"cannot write to {args.out}: {exc.strerror or exc}") from None
+        for path in written:
             if not args.json:
                 print(f"  wrote {path}")
     if not all(r["engaged"] for r in rows):

@@ -16,7 +16,8 @@ Objective, to minimise (``objective_terms``), averaged over the conditions:
     + 10 * (1 if not engaged)
 
 Below 1 means less jerk than the paper's best controller on average, with an engagement no
-slower than constant force. The references run on the same conditions.
+slower than constant force. The references run on the same conditions. A condition that does
+not engage counts a jerk ratio of 3 and a lateness of 1 besides the penalty (33 in all).
 
 With ``--results FILE`` every finished shift is stored as it arrives, keyed by its parameters
 and condition (:mod:`plant_sim.sweep_store`). The search is seeded and deterministic, so
@@ -45,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from cosim.controllers import run_controller_engagement
-from plant_sim.cluster import add_scheduler_argument
+from plant_sim.cluster import add_scheduler_argument, scheduler_of
 from plant_sim.params import (
     ParameterError,
     PlantParams,
@@ -157,12 +158,17 @@ def with_gains(calibration: TcuConfig, strategy: str, gains: dict[str, float]) -
     return config_from_mapping(document)
 
 
+_ROOT = Path(__file__).resolve().parent.parent
 # besides the plant's sources, the code of the closed loop decides a shift's result
 _CONTROL_SOURCES = tuple(
     str(path)
     for path in (
         Path(__file__).with_name("controllers.py"),
-        *sorted((Path(__file__).resolve().parent.parent / "tcu" / "control").glob("*.py")),
+        Path(__file__).with_name("offline.py"),  # on_the_bus: what the strategy sees
+        _ROOT / "can_io" / "codec.py",
+        _ROOT / "dbc" / "spring_amt.dbc",  # the signal resolutions
+        _ROOT / "tcu" / "config.py",
+        *sorted((_ROOT / "tcu" / "control").glob("*.py")),
     )
 )
 
@@ -443,6 +449,15 @@ def acceptance_report(
     }
 
 
+def _writable(path: Path) -> bool:
+    if path.is_dir():
+        return False
+    if path.exists():
+        return os.access(path, os.W_OK)
+    parent = path.parent if str(path.parent) else Path(".")
+    return parent.is_dir() and os.access(parent, os.W_OK)
+
+
 def write_calibration(calibration: TcuConfig, path: Path, header: str) -> None:
     import tomli_w
 
@@ -504,6 +519,16 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"--{flag} must be >= 1")
     if args.validate < 0 or (args.workers is not None and args.workers < 1):
         raise UserError("--validate must be >= 0 and --workers >= 1")
+    if args.seed < 0:
+        raise UserError("--seed must be >= 0")
+    # a long run must not end in an unwritable output: check both before it starts
+    if args.write is not None and not _writable(args.write):
+        raise UserError(f"cannot write {args.write} (missing directory or no permission)")
+    if args.out is not None:
+        try:
+            args.out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"cannot create --out {args.out}: {exc.strerror or exc}") from None
     try:
         params = load_params(args.params)
         base = load_config(args.tcu_config)
@@ -523,7 +548,9 @@ def run(args: argparse.Namespace) -> int:
 
         bar = tqdm(desc=f"tune {args.strategy}", unit="shift", file=sys.stderr)
     try:
-        with Evaluator(workers, args.scheduler, store, bar.update if bar else None) as ev:
+        with Evaluator(
+            workers, scheduler_of(args.scheduler), store, bar.update if bar else None
+        ) as ev:
             say(
                 f"tuning {args.strategy}: {len(TUNABLE[args.strategy][1])} parameters, "
                 f"{len(conditions)} conditions, {args.generations} generations"
@@ -591,7 +618,10 @@ def run(args: argparse.Namespace) -> int:
             write_calibration(result.calibration, args.write, header)
         except OSError as exc:
             raise UserError(f"cannot write {args.write}: {exc}") from None
-    written = write_outputs(report, validation, args.out) if args.out is not None else []
+    try:
+        written = write_outputs(report, validation, args.out) if args.out is not None else []
+    except OSError as exc:
+        raise UserError(f"cannot write to {args.out}: {exc.strerror or exc}") from None
     if args.json:
         print(json.dumps(report, indent=2, default=float))
         return 0

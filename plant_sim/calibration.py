@@ -85,6 +85,8 @@ def load_measured(path: str | Path | None = None) -> list[MeasuredRow]:
         text = Path(path).read_text()
     except FileNotFoundError:
         raise DataError(f"data file not found: {path}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(f"cannot read data file {path}: {exc}") from None
     lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     reader = csv.DictReader(io.StringIO("\n".join(lines)))
     if reader.fieldnames is None or tuple(reader.fieldnames) != COLUMNS:

@@ -383,6 +383,8 @@ def load_params(path: str | Path | None = None) -> PlantParams:
             data = tomllib.load(fh)
     except FileNotFoundError:
         raise ParameterError(f"parameter file not found: {path}") from None
+    except OSError as exc:
+        raise ParameterError(f"cannot read parameter file {path}: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(f"{path}: invalid TOML: {exc}") from None
     data.pop("meta", None)  # free-form provenance notes written by the calibration

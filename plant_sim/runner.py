@@ -43,6 +43,8 @@ def run_each(
     one worker or one item). An exception raised by ``fn`` is raised here; what has not
     started yet is cancelled.
     """
+    if not items:
+        return  # nothing to run: no pool, no cluster connection
     if scheduler:
         from plant_sim.cluster import run_on_dask
 

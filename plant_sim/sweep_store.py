@@ -36,7 +36,14 @@ if TYPE_CHECKING:
 FORMAT = 1
 # the source files whose code decides a point's result: a results file written by another
 # version of them is not reused (its points run again)
-_PHYSICS_SOURCES = ("model.py", "plant.py", "driver.py", "metrics.py", "params.py")
+_PHYSICS_SOURCES = (
+    "model.py",
+    "plant.py",
+    "driver.py",
+    "metrics.py",
+    "params.py",
+    "experiments.py",
+)
 _FINGERPRINTS: dict[tuple[str, ...], str] = {}
 
 
@@ -83,6 +90,10 @@ class ResultStore:
         # byte length of the complete lines when the last line was half-written by a crash;
         # the partial line is cut off before the next record is appended
         self.partial_line_at: int | None = None
+        # the file's last record is complete but lacks its "\n" (edited by hand, or a crash
+        # just before it): the next record must start on a new line
+        self.needs_newline = False
+        self.added = 0  # records appended by this object
         if self.path.exists():
             self._load()
 
@@ -114,6 +125,8 @@ class ResultStore:
                     f"{self.path}:{number}: damaged results line; remove it or use a new file"
                 ) from None
             self.metrics[key] = metrics
+        self.added += 1
+        self.needs_newline = self.partial_line_at is None and bool(raw) and not raw.endswith(b"\n")
 
     def __contains__(self, key: str) -> bool:
         return key in self.metrics
@@ -155,6 +168,9 @@ class ResultStore:
             os.truncate(self.path, self.partial_line_at)
             self.partial_line_at = None
         with open(self.path, "a") as fh:
+            if self.needs_newline:
+                fh.write("\n")
+                self.needs_newline = False
             fh.write(json.dumps(record) + "\n")
             fh.flush()
             os.fsync(fh.fileno())

@@ -11,7 +11,7 @@ directions hold and the Table 5/6 cells. It answers "is there a variant of this 
 which all nine hold, with t_s rising clearly with inertia?" with data instead of argument.
 
 Each variant runs reduced sweeps (3 inertias, 3 forces, 2 stiffnesses, 4 speed differences;
-14 engagements, about 0.1 s) so thousands of variants take minutes. Results are JSON lines,
+12 engagements, about 0.1 s) so thousands of variants take minutes. Results are JSON lines,
 written as they arrive.
 
     python -m plant_sim.trend_search run --samples 3000 --seed 7 --out search.jsonl
@@ -215,9 +215,17 @@ def _read_records(path: Path) -> list[dict[str, Any]]:
         if not line.strip():
             continue
         try:
-            records.append(json.loads(line))
+            record = json.loads(line)
         except json.JSONDecodeError as exc:
             raise ValueError(f"{path}:{number}: not a JSON record ({exc.msg})") from None
+        complete = ("directions", "holding", "inertia_t_s_rise", "cells_rms", "cells_within_20pct")
+        if (
+            not isinstance(record, dict)
+            or not isinstance(record.get("variant"), dict)
+            or ("directions" in record and not all(k in record for k in complete))
+        ):
+            raise ValueError(f"{path}:{number}: not a trend-search record")
+        records.append(record)
     return records
 
 
@@ -243,8 +251,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"trend_search: {exc}", file=sys.stderr)
             return 2
         return 0
-    if args.samples < 1 or (args.workers is not None and args.workers < 1):
-        print("trend_search: --samples and --workers must be >= 1", file=sys.stderr)
+    if args.samples < 1 or (args.workers is not None and args.workers < 1) or args.seed < 0:
+        print("trend_search: --samples and --workers must be >= 1, --seed >= 0", file=sys.stderr)
         return 2
     variants = sample_variants(args.samples, args.seed)
     try:

@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 from plant_sim.cli import UserError
-from plant_sim.cluster import add_scheduler_argument
+from plant_sim.cluster import add_scheduler_argument, scheduler_of
 
 NAME = "calibrate"
 HELP = "fit free plant parameters (scipy.optimize) to a table of measured shift results"
@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.report_only:
         try:
-            cells = cal.evaluate(params, rows, args.workers, jerk, args.scheduler)
+            cells = cal.evaluate(params, rows, args.workers, jerk, scheduler_of(args.scheduler))
         except ClusterError as exc:
             raise UserError(str(exc)) from None
         print(cal.format_report(cells, rows))
@@ -114,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
             method=args.method,
             log=print,
             jerk=jerk,
-            scheduler=args.scheduler,
+            scheduler=scheduler_of(args.scheduler),
         )
     except (cal.DataError, ClusterError) as exc:
         raise UserError(str(exc)) from None
@@ -136,6 +136,9 @@ def run(args: argparse.Namespace) -> int:
             },
             **data,
         }
-        args.write.write_text(tomli_w.dumps(data))
+        try:
+            args.write.write_text(tomli_w.dumps(data))
+        except OSError as exc:
+            raise UserError(f"cannot write {args.write}: {exc.strerror or exc}") from None
         print(f"wrote {args.write}")
     return 0

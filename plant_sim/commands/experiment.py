@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from plant_sim.cli import UserError
-from plant_sim.cluster import add_scheduler_argument
+from plant_sim.cluster import add_scheduler_argument, scheduler_of
 
 NAME = "experiment"
 HELP = (
@@ -135,7 +135,6 @@ def run(args: argparse.Namespace) -> int:
             store = ResultStore(args.results)
         except StoreError as exc:
             raise UserError(str(exc)) from None
-    stored_before = len(store) if store is not None else 0
     sweep = SWEEPS[args.name]
     n_points = len(values) if values is not None else len(sweep.values)
     if args.name == "compare":
@@ -156,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
             keep_traces=args.out is not None,
             progress=bar.update if bar else None,
             store=store,
-            scheduler=args.scheduler,
+            scheduler=scheduler_of(args.scheduler),
         )
     except (ParameterError, ValueError, ClusterError, OSError) as exc:
         raise UserError(str(exc)) from None
@@ -175,16 +174,21 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(clean, indent=2))
     else:
         print(format_table(sweep, outcome.rows))
-        where = f" on the Dask cluster {args.scheduler}" if args.scheduler else ""
+        scheduler = scheduler_of(args.scheduler)
+        where = f" on the Dask cluster {scheduler}" if scheduler else ""
         print(f"  ({len(outcome.rows)} points in {elapsed:.1f} s{where})")
         if store is not None:
-            ran = len(store) - stored_before
+            ran = store.added
             print(
                 f"  results: {args.results} "
                 f"({len(outcome.rows) - ran} taken from it, {ran} run now)"
             )
     if args.out is not None:
-        for path in write_outputs(sweep, outcome.results, outcome.rows, args.out, jerk):
+        try:
+            written = write_outputs(sweep, outcome.results, outcome.rows, args.out, jerk)
+        except OSError as exc:
+            raise UserError(f"cannot write to {args.out}: {exc.strerror or exc}") from None
+        for path in written:
             if not args.json:
                 print(f"  wrote {path}")
     return 0

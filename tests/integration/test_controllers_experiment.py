@@ -87,3 +87,11 @@ def test_the_command_prints_table_10_with_errors(capsys) -> None:
 def test_options_of_the_sweeps_are_refused(capsys) -> None:
     assert plant_sim_main(["experiment", "controllers", "--workers", "2"]) == 2
     assert "--workers does not apply to the controllers experiment" in capsys.readouterr().err
+
+
+def test_a_scheduler_from_the_environment_does_not_block_the_experiment(
+    monkeypatch, capsys
+) -> None:
+    monkeypatch.setenv("PLANT_SIM_SCHEDULER", "tcp://127.0.0.1:9")
+    assert plant_sim_main(["experiment", "controllers", "--json"]) == 0
+    capsys.readouterr()

@@ -112,6 +112,14 @@ def test_the_written_calibration_loads_and_matches_over_the_bus(tmp_path: Path, 
         assert getattr(on_bus, name) == pytest.approx(getattr(offline, name), rel=0.05), name
 
 
-def test_bad_arguments_are_one_line_errors(capsys) -> None:
+def test_bad_arguments_are_one_line_errors(capsys, tmp_path: Path) -> None:
     assert plant_sim_main(["tune", "dual-pi", "--conditions", "0"]) == 2
     assert "--conditions must be >= 1" in capsys.readouterr().err
+    assert plant_sim_main(["tune", "dual-pi", "--seed", "-1"]) == 2
+    assert "--seed must be >= 0" in capsys.readouterr().err
+    # an unwritable output is refused before the tuning runs, not after it
+    missing = tmp_path / "no" / "such" / "dir" / "tuned.toml"
+    assert plant_sim_main(["tune", "dual-pi", "--write", str(missing)]) == 2
+    assert "cannot write" in capsys.readouterr().err
+    assert plant_sim_main(["tune", "dual-pi", "--params", str(tmp_path)]) == 2
+    assert "cannot read parameter file" in capsys.readouterr().err

@@ -112,9 +112,14 @@ def test_the_key_follows_the_physics_not_the_label() -> None:
     assert point_key(stiffer) != point_key(a)
 
 
-def test_traces_are_stored_for_plots_and_come_back_equal(tmp_path: Path) -> None:
+def test_traces_are_stored_for_plots_and_come_back_equal(tmp_path: Path, monkeypatch) -> None:
     path = tmp_path / "results.jsonl"
     first = ex.map_points(_specs(keep_trace=True)[:1], workers=1, store=ResultStore(path))
+
+    def must_not_run(spec: ex.PointSpec) -> ex.PointResult:
+        raise AssertionError("the stored trace should have been used")
+
+    monkeypatch.setattr(ex, "run_point", must_not_run)
     again = ex.map_points(_specs(keep_trace=True)[:1], workers=1, store=ResultStore(path))
     a, b = first[0].trace, again[0].trace
     assert a is not None and b is not None
@@ -143,3 +148,21 @@ def test_a_change_of_the_model_code_changes_every_key(monkeypatch) -> None:
     before = point_key(spec)
     monkeypatch.setitem(sweep_store._FINGERPRINTS, (), "another-model-version")
     assert point_key(spec) != before
+
+
+def test_a_last_record_without_its_newline_is_not_joined_to_the_next(tmp_path: Path) -> None:
+    path = tmp_path / "results.jsonl"
+    ex.map_points(_specs()[:1], workers=1, store=ResultStore(path))
+    path.write_text(path.read_text().rstrip("\n"))  # complete record, no newline
+    store = ResultStore(path)
+    assert len(store) == 1 and store.partial_line_at is None
+    ex.map_points(_specs()[:2], workers=1, store=store)
+    assert len(ResultStore(path)) == 2
+    assert store.added == 1
+
+
+def test_nothing_left_to_run_needs_no_cluster(tmp_path: Path) -> None:
+    path = tmp_path / "results.jsonl"
+    ex.map_points(_specs()[:1], workers=1, store=ResultStore(path))
+    out = ex.map_points(_specs()[:1], scheduler="tcp://127.0.0.1:9", store=ResultStore(path))
+    assert out[0].metrics["engaged"]

@@ -67,3 +67,9 @@ def test_summary_of_a_results_file_and_a_broken_line(tmp_path: Path, capsys) -> 
     path.write_text("{not json}\n")
     assert ts.main(["summary", str(path)]) == 2
     assert "r.jsonl:1: not a JSON record" in capsys.readouterr().err
+    path.write_text("5\n")
+    assert ts.main(["summary", str(path)]) == 2
+    assert "r.jsonl:1: not a trend-search record" in capsys.readouterr().err
+    path.write_text('{"variant": {}, "directions": {}}\n')
+    assert ts.main(["summary", str(path)]) == 2
+    assert "not a trend-search record" in capsys.readouterr().err
