@@ -11,6 +11,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import IntEnum
 
+# timers accumulate dt; comparing against budget - TIME_EPS_S keeps n·dt == budget from missing
+# by a rounding error (sequencer timers, guard sample ages)
+TIME_EPS_S = 1e-9
+
 
 class MotorMode(IntEnum):
     """Operating mode requested from the EM inverter."""

@@ -40,13 +40,12 @@ import math
 from typing import NamedTuple
 
 from tcu.config import TcuConfig
-from tcu.types import MotorMode, ShiftPhase
+from tcu.types import TIME_EPS_S, MotorMode, ShiftPhase
 
 P = ShiftPhase
 _MOTOR_RATE_STALE_S = 0.012
 """A motor-speed rate older than this (two 5 ms INV_Status samples missed) is not
 extrapolated; the RX timeout covers the loss."""
-_TIME_EPS_S = 1e-9
 
 
 class GuardedCommand(NamedTuple):
@@ -120,7 +119,7 @@ class OutputGuard:
     def _speed_change(self, name: str, dt_s: float) -> float:
         """How far speed ``name`` moves from its last sample by the next cycle (rad/s)."""
         age_s = self._speed_age_s[name]
-        if age_s >= self._rate_stale_s[name] - _TIME_EPS_S:
+        if age_s >= self._rate_stale_s[name] - TIME_EPS_S:
             return 0.0  # no new value for that long: the old rate no longer holds
         return self._speed_rate[name] * min(age_s + dt_s, self._prediction_max_s[name])
 

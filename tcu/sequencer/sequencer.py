@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from tcu.config import TcuConfig
 from tcu.sequencer.table import Action, Event, Reaction, reaction_for
 from tcu.types import (
+    TIME_EPS_S,
     ActuatorState,
     FaultCode,
     Gear,
@@ -34,9 +35,6 @@ _SHIFTING = frozenset({P.TORQUE_REDUCTION, P.DISENGAGE, P.SPEED_SYNC, P.ENGAGE, 
 _IN_GEAR_PHASES = frozenset({P.IN_GEAR, P.TORQUE_REDUCTION, P.TORQUE_RESTORE})
 # phases in which the shift force moves a free sleeve (no blocker holds it back)
 _FREE_MOVE_PHASES = frozenset({P.DISENGAGE, P.SAFE_NEUTRAL})
-
-# timers accumulate dt; the tolerance keeps n·dt == budget from missing by a rounding error
-_TIME_EPS_S = 1e-9
 
 TRANSIENT_CODES = frozenset({FaultCode.GUARD_LIMITED, FaultCode.SHIFT_REJECTED})
 OUTPUT_SPEED_STEP_MAX_RAD_S = 40.0
@@ -230,7 +228,7 @@ class Sequencer:
         implausible = self._implausibility(inputs, valid)
         if implausible is not none:
             self.implausible_s += dt_s
-            if self.implausible_s >= cfg.sequencer.plausibility_debounce_s - _TIME_EPS_S:
+            if self.implausible_s >= cfg.sequencer.plausibility_debounce_s - TIME_EPS_S:
                 events.append((Event.PLAUSIBILITY_FAILED, implausible))
         else:
             self.implausible_s = 0.0
@@ -246,7 +244,7 @@ class Sequencer:
 
         budget = self.budgets_s.get(phase)
         budget_running = not (phase is P.SAFE_NEUTRAL and self.neutral_confirmed)
-        if budget is not None and budget_running and self.phase_time_s >= budget - _TIME_EPS_S:
+        if budget is not None and budget_running and self.phase_time_s >= budget - TIME_EPS_S:
             events.append((Event.PHASE_TIMEOUT, none))
 
         all_valid = valid.actuator and valid.inverter and valid.speed and valid.vehicle
@@ -282,7 +280,7 @@ class Sequencer:
         elif phase is P.ENGAGE:
             engaged = valid.actuator and self._engaged_in(position_m, self.target_gear)
             self.engaged_hold_s = self.engaged_hold_s + dt_s if engaged else 0.0
-            if engaged and self.engaged_hold_s >= cfg.sequencer.engaged_hold_s - _TIME_EPS_S:
+            if engaged and self.engaged_hold_s >= cfg.sequencer.engaged_hold_s - TIME_EPS_S:
                 events.append((Event.ENGAGED, none))
         elif phase is P.TORQUE_RESTORE and torque_command_nm == torque_goal_nm:
             events.append((Event.TORQUE_RESTORED, none))
@@ -480,7 +478,7 @@ class Sequencer:
             self.force_excess_s = 0.0
             return False
         self.force_excess_s += dt_s
-        return self.force_excess_s >= cfg.force_excess_time_s - _TIME_EPS_S
+        return self.force_excess_s >= cfg.force_excess_time_s - TIME_EPS_S
 
     def _position_step_implausible(self, inputs: TcuInputs, valid: Validity, dt_s: float) -> bool:
         """True when the position moved between two fresh frames by more than the reported
@@ -524,7 +522,7 @@ class Sequencer:
     @property
     def actuator_resuming(self) -> bool:
         """SAC_Status valid again after a break for less than ``actuator_resume_hold_s``."""
-        return self.actuator_valid_s < self.config.sequencer.actuator_resume_hold_s - _TIME_EPS_S
+        return self.actuator_valid_s < self.config.sequencer.actuator_resume_hold_s - TIME_EPS_S
 
     def _latch(self, code: FaultCode) -> None:
         if code in TRANSIENT_CODES:

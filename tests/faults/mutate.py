@@ -109,13 +109,13 @@ MUTANTS = (
     Mutant(
         "phase_timeout_never_fires",
         "tcu/sequencer/sequencer.py",
-        "self.phase_time_s >= budget - _TIME_EPS_S:",
+        "self.phase_time_s >= budget - TIME_EPS_S:",
         "self.phase_time_s >= 1000.0 * budget:",
     ),
     Mutant(
         "plausibility_debounce_never_elapses",
         "tcu/sequencer/sequencer.py",
-        "if self.implausible_s >= cfg.sequencer.plausibility_debounce_s - _TIME_EPS_S:",
+        "if self.implausible_s >= cfg.sequencer.plausibility_debounce_s - TIME_EPS_S:",
         "if self.implausible_s >= 1000.0:",
     ),
     Mutant(
@@ -127,13 +127,13 @@ MUTANTS = (
     Mutant(
         "reported_force_check_never_fires",
         "tcu/sequencer/sequencer.py",
-        "return self.force_excess_s >= cfg.force_excess_time_s - _TIME_EPS_S",
+        "return self.force_excess_s >= cfg.force_excess_time_s - TIME_EPS_S",
         "return self.force_excess_s >= 1000.0",
     ),
     Mutant(
         "no_resume_hold_after_actuator_rx_break",
         "tcu/sequencer/sequencer.py",
-        "return self.actuator_valid_s < self.config.sequencer.actuator_resume_hold_s - _TIME_EPS_S",
+        "return self.actuator_valid_s < self.config.sequencer.actuator_resume_hold_s - TIME_EPS_S",
         "return False",
     ),
     # ---- the actuator side of the contract (plant_sim/nodes.py)
