@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import math
 import sys
@@ -131,11 +132,7 @@ def run_controller_engagement(
     trace = trace_from_records(plant.records())
     config = metric_config(params)
     if jerk is not None:
-        config = type(config)(
-            neutral_band_m=config.neutral_band_m,
-            engaged_position_m=config.engaged_position_m,
-            jerk=jerk,
-        )
+        config = dataclasses.replace(config, jerk=jerk)
     return ControllerRun(strategy, compute_metrics(trace, TARGET_GEAR, config), trace)
 
 

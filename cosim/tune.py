@@ -55,7 +55,7 @@ from plant_sim.params import (
     params_to_dict,
     with_overrides,
 )
-from plant_sim.runner import Range, run_each
+from plant_sim.runner import Range, run_missing
 from plant_sim.sweep_store import ResultStore, StoreError, code_fingerprint
 from tcu.config import STRATEGY_NAMES, TcuConfig, TcuConfigError, config_from_mapping, load_config
 
@@ -237,38 +237,35 @@ class Evaluator:
             self._pool.shutdown(cancel_futures=True)
 
     def run(self, points: Sequence[ShiftPoint]) -> list[dict[str, Any]]:
+        store = self.store
         keys = [p.key() for p in points]
-        results: list[dict[str, Any] | None] = [None] * len(points)
-        todo: list[int] = []
-        for i, key in enumerate(keys):
-            if self.store is not None and key in self.store:
-                results[i] = dict(self.store.metrics[key])
-            else:
-                todo.append(i)
 
-        def finished(slot: int, metrics: dict[str, Any]) -> None:
-            i = todo[slot]
-            results[i] = metrics
+        def reuse(i: int) -> dict[str, Any] | None:
+            if store is None or keys[i] not in store:
+                return None
+            return dict(store.metrics[keys[i]])
+
+        def on_new(i: int, metrics: dict[str, Any]) -> None:
             self.ran += 1
-            if self.store is not None:
-                self.store.add(keys[i], points[i].strategy, metrics)
+            if store is not None:
+                store.add(keys[i], points[i].strategy, metrics)
             if self.progress:
                 self.progress(1)
 
-        batch = [points[i] for i in todo]
-        if self._pool is None and not self.scheduler and self.workers > 1 and len(batch) > 1:
+        if self._pool is None and not self.scheduler and self.workers > 1 and len(points) > 1:
             from concurrent.futures import ProcessPoolExecutor
 
             self._pool = ProcessPoolExecutor(max_workers=self.workers)  # kept for all batches
-        run_each(
+        results: list[dict[str, Any]] = run_missing(
             run_shift_point,
-            batch,
-            finished,
+            points,
+            reuse,
+            on_new,
             workers=self.workers,
             scheduler=self.scheduler,
             executor=self._pool,
         )
-        return [r if r is not None else {} for r in results]
+        return results
 
 
 def _ratio_or(value: float, reference: float, fallback: float) -> float:
@@ -317,6 +314,24 @@ class TuningResult:
     elapsed_s: float
 
 
+def compare(
+    candidates: dict[str, tuple[str, TcuConfig]],
+    params: PlantParams,
+    evaluator: Evaluator,
+    conditions: Sequence[dict[str, float]],
+) -> dict[str, list[dict[str, Any]]]:
+    """Each named (strategy, calibration) on every condition."""
+    params_dict = params_to_dict(params)
+    conds = [tuple(sorted(c.items())) for c in conditions]
+    points, names = [], []
+    for label, (strategy, calibration) in candidates.items():
+        cal = dataclasses.asdict(calibration)
+        points += [ShiftPoint(params_dict, cal, strategy, c) for c in conds]
+        names.append(label)
+    runs = evaluator.run(points)
+    return {label: runs[i * len(conds) : (i + 1) * len(conds)] for i, label in enumerate(names)}
+
+
 def tune(
     strategy: str,
     params: PlantParams,
@@ -334,16 +349,13 @@ def tune(
 
     section, bounds = TUNABLE[strategy]
     names = list(bounds)
-    params_dict = params_to_dict(params)
-    conds = [tuple(sorted(c.items())) for c in conditions]
 
-    def points_for(name: str, calibration: TcuConfig) -> list[ShiftPoint]:
-        cal = dataclasses.asdict(calibration)
-        return [ShiftPoint(params_dict, cal, name, c) for c in conds]
+    def runs_of(candidates: dict[str, tuple[str, TcuConfig]]) -> dict[str, list[dict[str, Any]]]:
+        return compare(candidates, params, evaluator, conditions)
 
     started = time.perf_counter()
-    reference = evaluator.run(points_for("fuzzy-dual-pi", base) + points_for("constant", base))
-    fuzzy, constant = reference[: len(conds)], reference[len(conds) :]
+    reference = runs_of({"fuzzy": ("fuzzy-dual-pi", base), "constant": ("constant", base)})
+    fuzzy, constant = reference["fuzzy"], reference["constant"]
 
     def gains_of(unit_vector: Sequence[float]) -> dict[str, float]:
         return {n: bounds[n].at(float(u)) for n, u in zip(names, unit_vector, strict=True)}
@@ -352,19 +364,14 @@ def tune(
         return with_gains(base, strategy, gains_of(unit_vector))
 
     def batch(_: Any, population_units: Any) -> list[float]:
-        vectors = [list(v) for v in population_units]
-        points: list[ShiftPoint] = []
-        for v in vectors:
-            points += points_for(strategy, calibration_of(v))
-        runs = evaluator.run(points)
-        values = []
-        for i in range(len(vectors)):
-            chunk = runs[i * len(conds) : (i + 1) * len(conds)]
-            values.append(objective_terms(chunk, fuzzy, constant)["objective"])
-        return values
+        # one parallel batch: every candidate of the generation on every condition
+        candidates = {
+            str(i): (strategy, calibration_of(list(v))) for i, v in enumerate(population_units)
+        }
+        runs = runs_of(candidates)
+        return [objective_terms(runs[label], fuzzy, constant)["objective"] for label in candidates]
 
-    start_runs = evaluator.run(points_for(strategy, base))
-    start = objective_terms(start_runs, fuzzy, constant)
+    start = objective_terms(runs_of({"start": (strategy, base)})["start"], fuzzy, constant)
     log(f"  start ({strategy}, calibration gains): objective {start['objective']:.4f}")
     history: list[float] = []
 
@@ -387,7 +394,7 @@ def tune(
     )
     gains = gains_of(found.x)
     tuned = engaging_with(with_gains(base, strategy, gains), strategy)
-    best = objective_terms(evaluator.run(points_for(strategy, tuned)), fuzzy, constant)
+    best = objective_terms(runs_of({"tuned": (strategy, tuned)})["tuned"], fuzzy, constant)
     if best["objective"] > start["objective"]:  # never hand back worse than the start
         tuned = engaging_with(base, strategy)
         gains = {n: float(getattr(getattr(base.strategy, section), n)) for n in names}
@@ -403,24 +410,6 @@ def tune(
         evaluator.ran,
         time.perf_counter() - started,
     )
-
-
-def compare(
-    candidates: dict[str, tuple[str, TcuConfig]],
-    params: PlantParams,
-    evaluator: Evaluator,
-    conditions: Sequence[dict[str, float]],
-) -> dict[str, list[dict[str, Any]]]:
-    """Each named (strategy, calibration) on every condition."""
-    params_dict = params_to_dict(params)
-    conds = [tuple(sorted(c.items())) for c in conditions]
-    points, names = [], []
-    for label, (strategy, calibration) in candidates.items():
-        cal = dataclasses.asdict(calibration)
-        points += [ShiftPoint(params_dict, cal, strategy, c) for c in conds]
-        names.append(label)
-    runs = evaluator.run(points)
-    return {label: runs[i * len(conds) : (i + 1) * len(conds)] for i, label in enumerate(names)}
 
 
 def _p95(values: Sequence[float]) -> float:

@@ -22,7 +22,7 @@ import numpy as np
 from plant_sim.driver import RPM, run_engagement, run_whole_shift
 from plant_sim.metrics import DEFAULT_JERK, JerkEvaluation, MetricConfig, ShiftTrace
 from plant_sim.params import PlantParams, params_from_dict, params_to_dict, with_overrides
-from plant_sim.runner import run_each
+from plant_sim.runner import run_missing
 from plant_sim.sweep_store import ResultStore, point_key
 
 
@@ -92,32 +92,34 @@ def map_points(
     interrupted sweep resumes where it stopped. ``scheduler``: a Dask scheduler address (or
     ``"local"``) to run the points on a ``dask.distributed`` cluster instead of local processes.
     """
-    workers = workers or os.cpu_count() or 1
-    results: list[PointResult | None] = [None] * len(specs)
     keys = [point_key(s) for s in specs] if store is not None else []
-    pending: list[int] = []
-    for i, spec in enumerate(specs):
-        if store is not None and keys[i] in store:
-            trace = store.trace(keys[i]) if spec.keep_trace else None
-            if trace is not None or not spec.keep_trace:
-                results[i] = PointResult(spec, dict(store.metrics[keys[i]]), trace)
-                if progress:
-                    progress(1)
-                continue
-        pending.append(i)
 
-    def finished(slot: int, result: PointResult) -> None:
-        i = pending[slot]
-        results[i] = result
+    def reuse(i: int) -> PointResult | None:
+        spec = specs[i]
+        if store is None or keys[i] not in store:
+            return None
+        trace = store.trace(keys[i]) if spec.keep_trace else None
+        if spec.keep_trace and trace is None:
+            return None  # runs again for its trace
+        if progress:
+            progress(1)
+        return PointResult(spec, dict(store.metrics[keys[i]]), trace)
+
+    def on_new(i: int, result: PointResult) -> None:
         if store is not None:
             store.add(keys[i], specs[i].label, result.metrics, result.trace)
         if progress:
             progress(1)
 
-    todo = [specs[i] for i in pending]
-    run_each(run_point, todo, finished, workers=workers, scheduler=scheduler, executor=executor)
-    assert all(r is not None for r in results)
-    return [r for r in results if r is not None]
+    return run_missing(
+        run_point,
+        specs,
+        reuse,
+        on_new,
+        workers=workers or os.cpu_count() or 1,
+        scheduler=scheduler,
+        executor=executor,
+    )
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,40 @@ class Range:
         return self.lo + unit * (self.hi - self.lo)
 
 
+def run_missing(
+    fn: Callable[[Any], Any],
+    items: Sequence[Any],
+    reuse: Callable[[int], Any],
+    on_new: Callable[[int, Any], None],
+    *,
+    workers: int,
+    scheduler: str | None = None,
+    executor: Executor | None = None,
+) -> list[Any]:
+    """``fn`` over ``items``, order preserved, for the items a store does not already hold.
+
+    ``reuse(index)`` gives an item's kept result or None (then it runs); ``on_new(index,
+    result)`` is called for every newly computed result as it finishes (to store it at once).
+    Runs through :func:`run_each`.
+    """
+    results = [reuse(i) for i in range(len(items))]
+    pending = [i for i, r in enumerate(results) if r is None]
+
+    def finished(slot: int, result: Any) -> None:
+        results[pending[slot]] = result
+        on_new(pending[slot], result)
+
+    run_each(
+        fn,
+        [items[i] for i in pending],
+        finished,
+        workers=workers,
+        scheduler=scheduler,
+        executor=executor,
+    )
+    return results
+
+
 def run_each(
     fn: Callable[[Any], Any],
     items: Sequence[Any],
