@@ -37,7 +37,7 @@ from plant_sim.driver import RPM, metric_config, trace_from_records
 from plant_sim.metrics import JerkEvaluation, ShiftMetrics, ShiftTrace, compute_metrics
 from plant_sim.params import PlantParams, with_overrides
 from plant_sim.plant import MotorMode, Plant, PlantInputs
-from tcu.config import STRATEGY_NAMES, TcuConfig, TcuConfigError, load_config
+from tcu.config import TcuConfig, TcuConfigError, load_config
 from tcu.control.strategies import make_strategy
 
 # Table 10 (50 N*m/rad, 30 rpm): t_s [s], max |jerk| [m/s^3], shift-motor work W [J]
@@ -309,7 +309,7 @@ def run_experiment(args: argparse.Namespace, params: PlantParams, jerk: JerkEval
         raise UserError(str(exc)) from None
     params = with_overrides(params, {"spring.spring_stiffness_nm_rad": SPRING_STIFFNESS_NM_RAD})
     runs = [
-        run_controller_engagement(name, params, calibration, jerk=jerk) for name in STRATEGY_NAMES
+        run_controller_engagement(name, params, calibration, jerk=jerk) for name in PAPER_TABLE_10
     ]
     rows = table_rows(runs)
     if args.json:

@@ -30,6 +30,11 @@ def _num(default: float, lo: float, hi: float, unit: str) -> Any:
     return field(default=default, metadata={"range": (lo, hi), "unit": unit})
 
 
+def _numbers(default: tuple[float, ...], lo: float, hi: float, unit: str) -> Any:
+    """A list of numbers (a TOML array; kept as a tuple), each within [lo, hi]."""
+    return field(default=default, metadata={"items": (lo, hi), "unit": unit})
+
+
 def _choice(default: str, choices: tuple[str, ...]) -> Any:
     return field(default=default, metadata={"choices": choices})
 
@@ -65,6 +70,24 @@ class _Section:
                         f"{key} = {value!r} is out of range; allowed [{_fmt(lo)}, {_fmt(hi)}] "
                         f"{unit}".rstrip()
                     )
+            elif "items" in f.metadata:
+                lo, hi = f.metadata["items"]
+                unit = f.metadata["unit"]
+                if not isinstance(value, list | tuple) or not all(
+                    isinstance(v, int | float) and not isinstance(v, bool) for v in value
+                ):
+                    raise TcuConfigError(
+                        f"{key}: expected a list of numbers in [{_fmt(lo)}, {_fmt(hi)}] {unit}, "
+                        f"got {value!r}"
+                    )
+                for i, v in enumerate(value):
+                    if not (math.isfinite(v) and lo <= v <= hi):
+                        raise TcuConfigError(
+                            f"{key}[{i}] = {v!r} is out of range; allowed [{_fmt(lo)}, "
+                            f"{_fmt(hi)}] {unit}"
+                        )
+                # frozen: store an immutable copy, as floats
+                object.__setattr__(self, f.name, tuple(float(v) for v in value))
             elif "choices" in f.metadata:
                 choices = f.metadata["choices"]
                 if value not in choices:
@@ -300,7 +323,58 @@ class FuzzyDualPiConfig(_Section):
     kui_m_s_per_mm_s: float = _num(0.0003, 0.0, 100.0, "(m/s)/(mm·s)")
 
 
-STRATEGY_NAMES: tuple[str, ...] = ("constant", "pi-position", "dual-pi", "fuzzy-dual-pi")
+@dataclass(frozen=True, slots=True)
+class ForceProfileConfig(_Section):
+    """Force scheduled on the measured sleeve travel (not from the paper).
+
+    ``travel_mm`` is the sleeve's distance from neutral towards the target gear, ``force_n``
+    the force pushing towards it at each breakpoint; between breakpoints the force is
+    interpolated linearly, beyond the ends it stays at the end values. The defaults push a
+    constant 250 N (Table 9's constant force); ``plant-sim tune force-profile`` shapes it. The
+    breakpoints are denser where the shipped synchronizer has its contacts (ring chamfers from
+    1.1 mm, guide hole at 3.5 mm, dog slots at 8 mm, end stop at 10 mm). A sleeve blocked for
+    ``stall_time_s`` (longer than the shipped plant's waits on the chamfers, about 25 ms at
+    30 rpm) is pushed with at least ``stall_force_n``, the default force limit.
+    """
+
+    SECTION: ClassVar[str] = "strategy.force_profile"
+    travel_mm: tuple[float, ...] = _numbers(
+        (0.0, 1.0, 2.0, 3.0, 3.6, 4.5, 6.0, 7.5, 9.0, 10.0), 0.0, 30.0, "mm"
+    )
+    force_n: tuple[float, ...] = _numbers((250.0,) * 10, 0.0, 2000.0, "N")
+    # stall boost: the force is at least stall_force_n once the travel has not passed its
+    # furthest point by stall_advance_mm for stall_time_s, until it does (0 N: off)
+    stall_time_s: float = _num(0.04, 0.001, 1.0, "s")
+    stall_force_n: float = _num(300.0, 0.0, 2000.0, "N")
+    stall_advance_mm: float = _num(0.05, 0.001, 5.0, "mm")
+
+    def _check(self) -> None:
+        if len(self.travel_mm) < 2:
+            raise TcuConfigError(
+                f"{self.SECTION}.travel_mm needs at least 2 breakpoints, got {len(self.travel_mm)}"
+            )
+        if len(self.force_n) != len(self.travel_mm):
+            raise TcuConfigError(
+                f"{self.SECTION}.force_n has {len(self.force_n)} values; travel_mm has "
+                f"{len(self.travel_mm)} breakpoints (one force per breakpoint)"
+            )
+        for i in range(1, len(self.travel_mm)):
+            if not self.travel_mm[i] > self.travel_mm[i - 1]:
+                raise TcuConfigError(
+                    f"{self.SECTION}.travel_mm must increase strictly; "
+                    f"travel_mm[{i}] = {self.travel_mm[i]:g} follows {self.travel_mm[i - 1]:g}"
+                )
+
+
+STRATEGY_NAMES: tuple[str, ...] = (
+    "constant",
+    "pi-position",
+    "dual-pi",
+    "fuzzy-dual-pi",
+    "force-profile",
+)
+# the profile is laid out from neutral towards a gear: it has no meaning for a stroke to neutral
+DISENGAGE_STRATEGY_NAMES: tuple[str, ...] = tuple(n for n in STRATEGY_NAMES if n != "force-profile")
 
 
 @dataclass(frozen=True, slots=True)
@@ -309,7 +383,7 @@ class StrategyConfig(_Section):
 
     SECTION: ClassVar[str] = "strategy"
     engage: str = _choice("fuzzy-dual-pi", STRATEGY_NAMES)
-    disengage: str = _choice("dual-pi", STRATEGY_NAMES)
+    disengage: str = _choice("dual-pi", DISENGAGE_STRATEGY_NAMES)
     # once the sleeve is beyond the engaged threshold (end of ENGAGE, TORQUE_RESTORE) it is
     # held against the end stop with this constant force instead of the engage strategy: a
     # position loop at the end stop would pull a bouncing sleeve back out of the gear
@@ -318,6 +392,7 @@ class StrategyConfig(_Section):
     pi_position: PiPositionConfig = field(default_factory=PiPositionConfig)
     dual_pi: DualPiConfig = field(default_factory=DualPiConfig)
     fuzzy_dual_pi: FuzzyDualPiConfig = field(default_factory=FuzzyDualPiConfig)
+    force_profile: ForceProfileConfig = field(default_factory=ForceProfileConfig)
 
 
 @dataclass(frozen=True, slots=True)

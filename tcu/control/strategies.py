@@ -1,4 +1,5 @@
-"""Shift-force strategies (paper Section 5), one small interface, selectable by name.
+"""Shift-force strategies (paper Section 5, and a travel-scheduled force profile), one small
+interface, selectable by name.
 
 Unit reading of Table 9 (the paper prints no units): sleeve position error in **mm**, sleeve
 velocity in **m/s**, force in **N**. With e ≈ 8.5 mm at the start of a stroke this gives
@@ -19,12 +20,15 @@ Sign convention: positive force pushes towards gear 2 (positive x).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import bisect
+import math
+from collections.abc import Callable, Sequence
 from typing import Protocol
 
 from tcu.config import StrategyConfig
 from tcu.control.fuzzy import DELTA_KI_RULES, DELTA_KP_RULES, fired_rules, quantise
 from tcu.control.pi import PiController
+from tcu.types import TIME_EPS_S
 
 MM_PER_M = 1000.0
 
@@ -162,6 +166,71 @@ class FuzzyDualPiForce(DualPiForce):
         return super().update(target_m, position_m, velocity_m_s, dt_s)
 
 
+class ForceProfile:
+    """Force scheduled on the measured travel: F = profile(travel) towards the target, where
+    travel (mm) is the sleeve's distance from neutral in the direction of the target gear.
+
+    Linear between breakpoints, the end values beyond them (so a sleeve bounced back past
+    neutral is pushed with the first value, and one past the last breakpoint with the last).
+    A position-scheduled force shapes each synchronizer stage separately, e.g. a firm push
+    through free travel and a soft one onto the dog chamfers; it needs the synchronizer's
+    geometry (see ``strategy.force_profile``), which the PI loops do not.
+
+    Stall boost: a force chosen soft for one stage can leave the sleeve blocked there (pushed
+    back by the torque spring through the chamfers). When the travel has not passed its
+    furthest point so far by ``stall_advance_mm`` for ``stall_time_s``, the force is at least
+    ``stall_force_n`` until it does (``stall_force_n = 0`` turns the boost off).
+    """
+
+    def __init__(
+        self,
+        travel_mm: Sequence[float],
+        force_n: Sequence[float],
+        force_limit_n: float,
+        *,
+        stall_time_s: float = 0.04,
+        stall_force_n: float = 0.0,
+        stall_advance_mm: float = 0.05,
+    ) -> None:
+        if len(travel_mm) != len(force_n) or len(travel_mm) < 2:
+            raise ValueError("force profile: need >= 2 breakpoints and one force per breakpoint")
+        self.travel_mm = tuple(float(t) for t in travel_mm)
+        self.force_n = tuple(min(float(f), force_limit_n) for f in force_n)
+        self.stall_time_s = stall_time_s
+        self.stall_force_n = min(stall_force_n, force_limit_n)
+        self.stall_advance_mm = stall_advance_mm
+        self.furthest_mm = -math.inf
+        self.stalled_for_s = 0.0
+
+    def reset(self, position_m: float, velocity_m_s: float, target_m: float = 0.0) -> None:
+        self.furthest_mm = -math.inf
+        self.stalled_for_s = 0.0
+
+    def force_at(self, travel_mm: float) -> float:
+        """The profile's force (N, >= 0) at ``travel_mm``, without the stall boost."""
+        xs, fs = self.travel_mm, self.force_n
+        if not travel_mm > xs[0]:  # also catches NaN: the first value, never a NaN force
+            return fs[0]
+        if travel_mm >= xs[-1]:
+            return fs[-1]
+        i = bisect.bisect_right(xs, travel_mm)
+        w = (travel_mm - xs[i - 1]) / (xs[i] - xs[i - 1])
+        return fs[i - 1] + w * (fs[i] - fs[i - 1])
+
+    def update(self, target_m: float, position_m: float, velocity_m_s: float, dt_s: float) -> float:
+        direction = 1.0 if target_m >= 0.0 else -1.0
+        travel_mm = direction * position_m * MM_PER_M
+        force_n = self.force_at(travel_mm)
+        if travel_mm > self.furthest_mm + self.stall_advance_mm:  # False for NaN
+            self.furthest_mm = travel_mm
+            self.stalled_for_s = 0.0
+        else:
+            self.stalled_for_s += dt_s
+            if self.stalled_for_s >= self.stall_time_s - TIME_EPS_S:
+                force_n = max(force_n, self.stall_force_n)
+        return direction * force_n
+
+
 StrategyFactory = Callable[[StrategyConfig, float], ForceStrategy]
 
 
@@ -203,11 +272,24 @@ def _make_fuzzy_dual_pi(config: StrategyConfig, force_limit_n: float) -> ForceSt
     )
 
 
+def _make_force_profile(config: StrategyConfig, force_limit_n: float) -> ForceStrategy:
+    c = config.force_profile
+    return ForceProfile(
+        c.travel_mm,
+        c.force_n,
+        force_limit_n,
+        stall_time_s=c.stall_time_s,
+        stall_force_n=c.stall_force_n,
+        stall_advance_mm=c.stall_advance_mm,
+    )
+
+
 STRATEGIES: dict[str, StrategyFactory] = {
     "constant": _make_constant,
     "pi-position": _make_pi_position,
     "dual-pi": _make_dual_pi,
     "fuzzy-dual-pi": _make_fuzzy_dual_pi,
+    "force-profile": _make_force_profile,
 }
 
 

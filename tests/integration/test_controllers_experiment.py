@@ -11,13 +11,13 @@ from cosim import controllers as ctl
 from plant_sim.cli import main as plant_sim_main
 from plant_sim.driver import run_engagement
 from plant_sim.params import load_params
-from tcu.config import STRATEGY_NAMES, TcuConfig
+from tcu.config import TcuConfig
 
 
 @pytest.fixture(scope="module")
 def runs() -> dict[str, ctl.ControllerRun]:
     params, calibration = load_params(), TcuConfig()
-    return {s: ctl.run_controller_engagement(s, params, calibration) for s in STRATEGY_NAMES}
+    return {s: ctl.run_controller_engagement(s, params, calibration) for s in ctl.PAPER_TABLE_10}
 
 
 def test_every_strategy_engages_from_neutral(runs) -> None:
@@ -76,7 +76,7 @@ def test_orderings_compare_ours_with_the_papers() -> None:
 def test_the_command_prints_table_10_with_errors(capsys) -> None:
     assert plant_sim_main(["experiment", "controllers", "--json"]) == 0
     document = json.loads(capsys.readouterr().out)
-    assert [r["strategy"] for r in document["rows"]] == list(STRATEGY_NAMES)
+    assert [r["strategy"] for r in document["rows"]] == list(ctl.PAPER_TABLE_10)
     for row in document["rows"]:
         paper = ctl.PAPER_TABLE_10[row["strategy"]]
         assert row["paper_work_j"] == paper[2]

@@ -129,3 +129,43 @@ def test_file_errors_are_one_line(tmp_path: Path) -> None:
     )
     config = load_config(good)
     assert config.strategy.dual_pi.inner_kp_n_per_m_s == 1500
+
+
+def test_force_profile_lists_are_checked_and_named() -> None:
+    def profile(**values: object) -> dict:
+        return {"strategy": {"force_profile": values}}
+
+    config = config_from_mapping(profile(travel_mm=[0, 5, 10], force_n=[300, 100, 200]))
+    assert config.strategy.force_profile.travel_mm == (0.0, 5.0, 10.0)
+    assert config.strategy.force_profile.force_n == (300.0, 100.0, 200.0)
+    cases = {
+        r"^strategy.force_profile.force_n\[1\] = -5 is out of range; allowed \[0, 2000\] N": (
+            profile(travel_mm=[0, 10], force_n=[100, -5])
+        ),
+        r"^strategy.force_profile.travel_mm: expected a list of numbers": profile(travel_mm=3.0),
+        r"^strategy.force_profile.force_n: expected a list of numbers": profile(
+            travel_mm=[0, 10], force_n=[1, "x"]
+        ),
+        r"^strategy.force_profile.force_n has 3 values; travel_mm has 2": profile(
+            travel_mm=[0, 10], force_n=[1, 2, 3]
+        ),
+        r"^strategy.force_profile.travel_mm must increase strictly; travel_mm\[2\] = 4": profile(
+            travel_mm=[0, 5, 4], force_n=[1, 2, 3]
+        ),
+        r"^strategy.force_profile.travel_mm needs at least 2": profile(travel_mm=[0], force_n=[1]),
+        r"^strategy.force_profile.travel_mm\[0\] = nan is out of range": profile(
+            travel_mm=[float("nan"), 1], force_n=[1, 2]
+        ),
+    }
+    for pattern, document in cases.items():
+        with pytest.raises(TcuConfigError, match=pattern) as error:
+            config_from_mapping(document)
+        assert "\n" not in str(error.value)
+
+
+def test_the_force_profile_cannot_disengage() -> None:
+    with pytest.raises(TcuConfigError, match=r"^strategy.disengage = 'force-profile' is not allow"):
+        config_from_mapping({"strategy": {"disengage": "force-profile"}})
+    assert config_from_mapping({"strategy": {"engage": "force-profile"}}).strategy.engage == (
+        "force-profile"
+    )

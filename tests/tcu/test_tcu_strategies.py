@@ -11,6 +11,7 @@ from tcu.control.strategies import (
     STRATEGIES,
     ConstantForce,
     DualPiForce,
+    ForceProfile,
     FuzzyDualPiForce,
     make_strategy,
 )
@@ -19,7 +20,13 @@ LIMIT_N = 300.0
 
 
 def test_registry_names() -> None:
-    assert set(STRATEGIES) == {"constant", "pi-position", "dual-pi", "fuzzy-dual-pi"}
+    assert set(STRATEGIES) == {
+        "constant",
+        "pi-position",
+        "dual-pi",
+        "fuzzy-dual-pi",
+        "force-profile",
+    }
     for name in STRATEGIES:
         strategy = make_strategy(name, StrategyConfig(), LIMIT_N)
         strategy.reset(0.0, 0.0, 0.0085)
@@ -38,6 +45,53 @@ def test_constant_force_sign_and_deadband() -> None:
     assert strategy.update(-0.0085, 0.0, 0.0, 0.001) == -250.0
     assert strategy.update(0.0085, 0.0084, 0.0, 0.001) == 0.0
     assert strategy.update(0.0085, float("nan"), 0.0, 0.001) == 0.0
+
+
+def test_force_profile_interpolates_on_travel_towards_the_target() -> None:
+    profile = ForceProfile([0.0, 2.0, 6.0], [100.0, 300.0, 50.0], LIMIT_N)
+    # towards gear 2 (+x): travel = x
+    assert profile.update(0.010, 0.001, 0.0, 0.001) == pytest.approx(200.0)
+    assert profile.update(0.010, 0.004, 0.0, 0.001) == pytest.approx(175.0)
+    # towards gear 1 (-x) the same travel gives the mirrored force
+    assert profile.update(-0.010, -0.001, 0.0, 0.001) == pytest.approx(-200.0)
+    assert profile.update(-0.010, -0.004, 0.0, 0.001) == pytest.approx(-175.0)
+    # beyond the ends: the end values; a sleeve bounced back past neutral is pushed on
+    assert profile.update(0.010, 0.009, 0.0, 0.001) == pytest.approx(50.0)
+    assert profile.update(0.010, -0.001, 0.0, 0.001) == pytest.approx(100.0)
+    assert profile.update(0.010, float("nan"), 0.0, 0.001) == pytest.approx(100.0)
+
+
+def test_force_profile_is_clamped_to_the_force_limit() -> None:
+    profile = ForceProfile([0.0, 10.0], [1000.0, 1000.0], LIMIT_N)
+    assert profile.update(0.010, 0.005, 0.0, 0.001) == LIMIT_N
+    with pytest.raises(ValueError, match="one force per breakpoint"):
+        ForceProfile([0.0, 1.0], [1.0], LIMIT_N)
+
+
+def test_force_profile_stall_boost() -> None:
+    profile = ForceProfile(
+        [0.0, 10.0], [20.0, 20.0], LIMIT_N, stall_time_s=0.01, stall_force_n=250.0
+    )
+    profile.reset(0.0, 0.0, 0.010)
+    dt_s = 0.001
+    # advancing 0.1 mm per step: never stalled
+    forces = [profile.update(0.010, k * 1e-4, 0.1, dt_s) for k in range(20)]
+    assert forces == [20.0] * 20
+    # blocked at 2 mm: the profile's force for 10 ms, then the boost
+    blocked = [profile.update(0.010, 0.0020, 0.0, dt_s) for _ in range(15)]
+    assert blocked[:10] == [20.0] * 10 and blocked[10:] == [250.0] * 5
+    # pushed back: still boosted; past the furthest point again: the profile's force
+    assert profile.update(0.010, 0.0015, -0.05, dt_s) == 250.0
+    assert profile.update(0.010, 0.0021, 0.05, dt_s) == 20.0
+    # the same towards gear 1, and a reset starts the watch afresh
+    profile.reset(0.0, 0.0, -0.010)
+    back = [profile.update(-0.010, -0.0020, 0.0, dt_s) for _ in range(15)]
+    assert back[0] == -20.0 and back[-1] == -250.0
+    profile.reset(-0.002, 0.0, -0.010)
+    assert profile.update(-0.010, -0.0020, 0.0, dt_s) == -20.0
+    # stall_force_n = 0: no boost
+    off = ForceProfile([0.0, 10.0], [20.0, 20.0], LIMIT_N, stall_time_s=0.01, stall_force_n=0.0)
+    assert {off.update(0.010, 0.002, 0.0, dt_s) for _ in range(30)} == {20.0}
 
 
 def test_pi_position_gain_units_are_newton_per_mm() -> None:
