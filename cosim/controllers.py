@@ -75,6 +75,9 @@ class ControllerRun:
     strategy: str
     metrics: ShiftMetrics
     trace: ShiftTrace
+    # from the first force command (t = 0) to the engaged position (NaN if never): unlike
+    # t_s, it counts the time a slow start spends inside the neutral band
+    command_to_engaged_s: float
 
 
 def run_controller_engagement(
@@ -133,7 +136,13 @@ def run_controller_engagement(
     config = metric_config(params)
     if jerk is not None:
         config = dataclasses.replace(config, jerk=jerk)
-    return ControllerRun(strategy, compute_metrics(trace, TARGET_GEAR, config), trace)
+    reached = np.flatnonzero(trace.sleeve_position_m >= config.engaged_position_m)
+    command_to_engaged_s = (
+        float(trace.time_s[reached[0]] - trace.time_s[0]) if reached.size else math.nan
+    )
+    return ControllerRun(
+        strategy, compute_metrics(trace, TARGET_GEAR, config), trace, command_to_engaged_s
+    )
 
 
 def table_rows(runs: list[ControllerRun]) -> list[dict[str, Any]]:

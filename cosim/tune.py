@@ -12,11 +12,13 @@ by Latin hypercube from :data:`CONDITION_RANGES`. Each run is one Section 5 enga
 Objective, to minimise (``objective_terms``), averaged over the conditions:
 
     jerk(candidate) / jerk(fuzzy dual-loop PI, shipped gains)
-    + 20 * max(0, t_s(candidate) / t_s(constant force, shipped) - 1)
+    + 20 * max(0, t_e(candidate) / t_e(constant force, shipped) - 1)
     + 10 * (1 if not engaged)
 
-Below 1 means less jerk than the paper's best controller on average, with an engagement no
-slower than constant force. The references run on the same conditions. A condition that does
+where t_e is the time from the first force command to the engaged position: t_s plus the time
+spent leaving the neutral band, so a candidate cannot shorten its t_s with a slow start. Below
+1 means less jerk than the paper's best controller on average, with an engagement no slower
+than constant force. The references run on the same conditions. A condition that does
 not engage counts a jerk ratio of 3 and a lateness of 1 besides the penalty (33 in all).
 
 With ``--results FILE`` every finished shift is stored as it arrives, keyed by its parameters
@@ -42,8 +44,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from cosim.controllers import run_controller_engagement
 from plant_sim.cluster import add_scheduler_argument, scheduler_of
@@ -87,6 +87,8 @@ TUNABLE: dict[str, tuple[str, dict[str, Range]]] = {
         {"kp_n_per_mm": _log_range(5.0, 1000.0), "ki_n_per_mm_s": _log_range(1e-3, 100.0)},
     ),
     "dual-pi": ("dual_pi", dict(_DUAL)),
+    # the forces at the calibration's breakpoints, each from 0 to the force limit (searched())
+    "force-profile": ("force_profile", {}),
     "fuzzy-dual-pi": (
         "fuzzy_dual_pi",
         {
@@ -114,8 +116,22 @@ CONDITION_RANGES: dict[str, tuple[float, float]] = {
     "sleeve.mass_kg": (1.12, 1.68),
     "chamfer_friction": (0.05, 0.11),
 }
+
+
+def searched(strategy: str, base: TcuConfig) -> tuple[str, dict[str, Range]]:
+    """The calibration section and the searched parameters of ``strategy``: :data:`TUNABLE`'s
+    gains, or for ``force-profile`` one force per breakpoint of ``base``'s profile, named
+    ``force_n[i]``, linear over [0, limits.shift_force_max_n]; the breakpoints stay."""
+    section, bounds = TUNABLE[strategy]
+    if strategy == "force-profile":
+        limit_n = base.limits.shift_force_max_n
+        count = len(base.strategy.force_profile.travel_mm)
+        bounds = {f"force_n[{i}]": Range(0.0, limit_n) for i in range(count)}
+    return section, bounds
+
+
 NOMINAL_CONDITION: dict[str, float] = {"speed_difference_rpm": 30.0}
-T_S_PENALTY = 20.0
+LATENESS_PENALTY = 20.0
 NOT_ENGAGED_PENALTY = 10.0
 
 
@@ -151,11 +167,27 @@ def engaging_with(calibration: TcuConfig, strategy: str) -> TcuConfig:
 
 
 def with_gains(calibration: TcuConfig, strategy: str, gains: dict[str, float]) -> TcuConfig:
-    """``calibration`` with ``gains`` in the strategy's section (validated: TcuConfigError)."""
+    """``calibration`` with ``gains`` in the strategy's section (validated: TcuConfigError).
+    A name ``field[i]`` sets element i of a list field."""
     document = dataclasses.asdict(calibration)
     section, _ = TUNABLE[strategy]
-    document["strategy"][section].update(gains)
+    table = document["strategy"][section]
+    for name, value in gains.items():
+        field_name, index = _element(name)
+        if index is None:
+            table[field_name] = value
+        else:
+            table[field_name] = [*table[field_name]]
+            table[field_name][index] = value
     return config_from_mapping(document)
+
+
+def _element(name: str) -> tuple[str, int | None]:
+    """``"force_n[3]"`` -> ``("force_n", 3)``; a plain field name -> ``(name, None)``."""
+    if name.endswith("]"):
+        field_name, index = name[:-1].split("[")
+        return field_name, int(index)
+    return name, None
 
 
 _ROOT = Path(__file__).resolve().parent.parent
@@ -203,13 +235,13 @@ def run_shift_point(point: ShiftPoint) -> dict[str, Any]:
     condition = dict(point.condition)
     params = condition_params(params_from_dict(point.params), condition)
     calibration = config_from_mapping(point.calibration)
-    metrics = run_controller_engagement(
+    run = run_controller_engagement(
         point.strategy,
         params,
         calibration,
         speed_difference_rpm=condition.get("speed_difference_rpm", 30.0),
-    ).metrics
-    return metrics.as_dict()
+    )
+    return {**run.metrics.as_dict(), "command_to_engaged_s": run.command_to_engaged_s}
 
 
 class Evaluator:
@@ -288,15 +320,16 @@ def objective_terms(
             late_terms.append(1.0)
             continue
         jerk_terms.append(_ratio_or(run["jerk_max_m_s3"], f["jerk_max_m_s3"], 3.0))
-        late_terms.append(max(0.0, _ratio_or(run["t_s_s"], c["t_s_s"], 2.0) - 1.0))
+        late = _ratio_or(run["command_to_engaged_s"], c["command_to_engaged_s"], 2.0)
+        late_terms.append(max(0.0, late - 1.0))
     n = max(1, len(runs))
     jerk_ratio = sum(jerk_terms) / n
     lateness = sum(late_terms) / n
     not_engaged = missed / n
     return {
-        "objective": jerk_ratio + T_S_PENALTY * lateness + NOT_ENGAGED_PENALTY * not_engaged,
+        "objective": jerk_ratio + LATENESS_PENALTY * lateness + NOT_ENGAGED_PENALTY * not_engaged,
         "jerk_ratio": jerk_ratio,
-        "t_s_lateness": lateness,
+        "lateness": lateness,
         "not_engaged": not_engaged,
     }
 
@@ -347,7 +380,7 @@ def tune(
     """Differential evolution of ``strategy``'s gains over ``conditions``."""
     from scipy.optimize import differential_evolution
 
-    section, bounds = TUNABLE[strategy]
+    _, bounds = searched(strategy, base)
     names = list(bounds)
 
     def runs_of(candidates: dict[str, tuple[str, TcuConfig]]) -> dict[str, list[dict[str, Any]]]:
@@ -397,7 +430,7 @@ def tune(
     best = objective_terms(runs_of({"tuned": (strategy, tuned)})["tuned"], fuzzy, constant)
     if best["objective"] > start["objective"]:  # never hand back worse than the start
         tuned = engaging_with(base, strategy)
-        gains = {n: float(getattr(getattr(base.strategy, section), n)) for n in names}
+        gains = gains_of_calibration(base, strategy)
         best = start
     return TuningResult(
         strategy,
@@ -412,25 +445,58 @@ def tune(
     )
 
 
-def _p95(values: Sequence[float]) -> float:
-    finite = [v for v in values if math.isfinite(v)]
-    return float(np.percentile(finite, 95)) if finite else math.nan
+def gains_of_calibration(calibration: TcuConfig, strategy: str) -> dict[str, float]:
+    """The searched parameters' values in ``calibration`` (names as :func:`searched`)."""
+    section, bounds = searched(strategy, calibration)
+    table = getattr(calibration.strategy, section)
+    gains = {}
+    for name in bounds:
+        field_name, index = _element(name)
+        value = getattr(table, field_name)
+        gains[name] = float(value if index is None else value[index])
+    return gains
+
+
+def p95_jerk(runs: Sequence[dict[str, Any]]) -> float:
+    """95th percentile of max |jerk| over ``runs``, a missed engagement counted as the worst
+    (infinite) jerk: a controller cannot buy a low percentile by not engaging."""
+    values = sorted(
+        float(r["jerk_max_m_s3"])
+        if r.get("engaged") and math.isfinite(r.get("jerk_max_m_s3", math.nan))
+        else math.inf
+        for r in runs
+    )
+    if not values:
+        return math.nan
+    # linear interpolation between order statistics (numpy's default), written out so an
+    # infinite neighbour gives inf rather than inf - inf = nan
+    position = 0.95 * (len(values) - 1)
+    low, frac = int(position), position - int(position)
+    if frac == 0.0 or values[low + 1] == values[low]:
+        return values[low]
+    return values[low] + frac * (values[low + 1] - values[low])
 
 
 def acceptance_report(
     nominal: dict[str, list[dict[str, Any]]], validation: dict[str, list[dict[str, Any]]]
 ) -> dict[str, Any]:
     tuned, fuzzy, constant = (nominal[k][0] for k in ("tuned", "fuzzy", "constant"))
-    p95 = {k: _p95([r.get("jerk_max_m_s3", math.nan) for r in v]) for k, v in validation.items()}
+    p95 = {k: p95_jerk(v) for k, v in validation.items()}
     engaged = {k: sum(bool(r.get("engaged")) for r in v) for k, v in validation.items()}
     return {
         "nominal": {
-            k: {m: nominal[k][0].get(m) for m in ("t_s_s", "jerk_max_m_s3", "work_j", "engaged")}
+            k: {
+                m: nominal[k][0].get(m)
+                for m in ("t_s_s", "command_to_engaged_s", "jerk_max_m_s3", "work_j", "engaged")
+            }
             for k in nominal
         },
         "nominal_jerk_ratio_to_fuzzy": tuned["jerk_max_m_s3"] / fuzzy["jerk_max_m_s3"],
         "nominal_jerk_at_most_0.85_fuzzy": tuned["jerk_max_m_s3"] <= 0.85 * fuzzy["jerk_max_m_s3"],
-        "nominal_t_s_at_most_constant": tuned["t_s_s"] <= constant["t_s_s"],
+        # t_s as the paper defines it, and the time from the command, which a slow start in
+        # the neutral band cannot shorten
+        "nominal_t_s_at_most_constant": tuned["t_s_s"] <= constant["t_s_s"]
+        and tuned["command_to_engaged_s"] <= constant["command_to_engaged_s"],
         "validation_conditions": len(validation["tuned"]),
         "validation_engaged": engaged,
         "validation_p95_jerk": p95,
@@ -541,7 +607,7 @@ def run(args: argparse.Namespace) -> int:
             workers, scheduler_of(args.scheduler), store, bar.update if bar else None
         ) as ev:
             say(
-                f"tuning {args.strategy}: {len(TUNABLE[args.strategy][1])} parameters, "
+                f"tuning {args.strategy}: {len(searched(args.strategy, base)[1])} parameters, "
                 f"{len(conditions)} conditions, {args.generations} generations"
             )
             result = tune(
@@ -599,7 +665,8 @@ def run(args: argparse.Namespace) -> int:
     if args.write is not None:
         header = (
             f"TCU calibration tuned by `plant-sim tune {args.strategy}` "
-            f"(seed {args.seed}, {len(conditions)} conditions, {len(result.history)} generations)\n"
+            f"(seed {args.seed}, {len(conditions)} conditions, {len(result.history)} generations, "
+            f"population {args.population})\n"
             f"objective {result.objective['objective']:.4f} "
             f"(start {result.start_objective['objective']:.4f}); see docs/model.md"
         )
@@ -680,7 +747,7 @@ def format_report(report: dict[str, Any]) -> str:
     o, s = report["objective"], report["start_objective"]
     lines = [
         f"tuned {report['strategy']}: objective {o['objective']:.4f} (start {s['objective']:.4f})"
-        f"; jerk / fuzzy {o['jerk_ratio']:.3f}, t_s lateness {o['t_s_lateness']:.3f}, "
+        f"; jerk / fuzzy {o['jerk_ratio']:.3f}, lateness {o['lateness']:.3f}, "
         f"not engaged {o['not_engaged']:.0%}",
         f"  {report['candidates_evaluated']} candidates, {report['shifts_run']} shifts run, "
         f"{report['seconds']} s",
@@ -691,19 +758,22 @@ def format_report(report: dict[str, Any]) -> str:
         lines.append("  nominal point (30 rpm, shipped plant):")
         for name, m in acc["nominal"].items():
             lines.append(
-                f"    {name:>8}: t_s {m['t_s_s']:.4f} s, max|jerk| {m['jerk_max_m_s3']:.3f} "
+                f"    {name:>8}: t_s {m['t_s_s']:.4f} s (from the command "
+                f"{m['command_to_engaged_s']:.4f} s), max|jerk| {m['jerk_max_m_s3']:.3f} "
                 f"m/s^3, W {m['work_j']:.3f} J"
             )
         lines.append(
             f"  jerk tuned / fuzzy {acc['nominal_jerk_ratio_to_fuzzy']:.3f} (target <= 0.85: "
-            f"{'met' if acc['nominal_jerk_at_most_0.85_fuzzy'] else 'not met'}); t_s <= "
-            f"constant's: {'met' if acc['nominal_t_s_at_most_constant'] else 'not met'}"
+            f"{'met' if acc['nominal_jerk_at_most_0.85_fuzzy'] else 'not met'}); t_s and time "
+            f"from the command <= constant's: "
+            f"{'met' if acc['nominal_t_s_at_most_constant'] else 'not met'}"
         )
         p95 = acc["validation_p95_jerk"]
         lines.append(
             f"  {acc['validation_conditions']} random conditions: p95 max|jerk| tuned "
             f"{p95['tuned']:.3f}, fuzzy {p95['fuzzy']:.3f} "
-            f"({'below' if acc['validation_p95_jerk_below_fuzzy'] else 'not below'}); engaged "
+            f"({'below' if acc['validation_p95_jerk_below_fuzzy'] else 'not below'}; a missed "
+            "engagement counts as the worst); engaged "
             + ", ".join(f"{k} {v}" for k, v in acc["validation_engaged"].items())
         )
     return "\n".join(lines)

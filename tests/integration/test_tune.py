@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from cosim import tune
@@ -18,7 +19,7 @@ from tcu.config import TcuConfig, TcuConfigError, load_config
 
 
 def _run(jerk: float, t_s: float, engaged: bool = True) -> dict:
-    return {"jerk_max_m_s3": jerk, "t_s_s": t_s, "engaged": engaged}
+    return {"jerk_max_m_s3": jerk, "t_s_s": t_s, "command_to_engaged_s": t_s, "engaged": engaged}
 
 
 def test_the_objective_rewards_less_jerk_and_punishes_a_slower_engagement() -> None:
@@ -26,7 +27,7 @@ def test_the_objective_rewards_less_jerk_and_punishes_a_slower_engagement() -> N
     constant = [_run(9.0, 0.10), _run(9.0, 0.10)]
     same = tune.objective_terms(fuzzy, fuzzy, constant)
     assert same["jerk_ratio"] == pytest.approx(1.0)
-    assert same["t_s_lateness"] == pytest.approx(0.3)  # 30 % slower than constant force
+    assert same["lateness"] == pytest.approx(0.3)  # 30 % slower than constant force
     better = tune.objective_terms([_run(5.0, 0.10), _run(4.0, 0.09)], fuzzy, constant)
     assert better["objective"] == pytest.approx(0.5)
     missed = tune.objective_terms(
@@ -36,9 +37,47 @@ def test_the_objective_rewards_less_jerk_and_punishes_a_slower_engagement() -> N
     assert missed["objective"] > better["objective"] + tune.NOT_ENGAGED_PENALTY * 0.5 - 1e-9
 
 
+def test_the_p95_counts_a_missed_engagement_as_the_worst_jerk() -> None:
+    engaged = [_run(float(j), 0.1) for j in range(1, 101)]
+    assert tune.p95_jerk(engaged) == pytest.approx(np.percentile(range(1, 101), 95))
+    # misses (their jerk is low: they never reached the dog slots) count as the worst: four
+    # in 100 push the percentile up, five make it infinite
+    four = engaged[:96] + [_run(0.5, math.nan, False)] * 4
+    assert math.isfinite(tune.p95_jerk(four))
+    assert tune.p95_jerk(four) > tune.p95_jerk(engaged[:96])
+    assert tune.p95_jerk(engaged[:95] + [_run(0.5, math.nan, False)] * 5) == math.inf
+    assert math.isnan(tune.p95_jerk([]))
+
+
 def test_gains_outside_the_calibration_ranges_are_refused() -> None:
     with pytest.raises(TcuConfigError, match=r"strategy\.dual_pi\.velocity_limit_m_s"):
         tune.with_gains(TcuConfig(), "dual-pi", {"velocity_limit_m_s": 50.0})
+
+
+def test_the_force_profile_is_searched_at_the_calibrations_breakpoints() -> None:
+    base = TcuConfig()
+    section, bounds = tune.searched("force-profile", base)
+    assert section == "force_profile"
+    assert list(bounds) == [
+        f"force_n[{i}]" for i in range(len(base.strategy.force_profile.travel_mm))
+    ]
+    assert all(b.lo == 0.0 and b.hi == base.limits.shift_force_max_n for b in bounds.values())
+    shaped = tune.with_gains(base, "force-profile", {"force_n[0]": 120.0, "force_n[9]": 40.0})
+    assert shaped.strategy.force_profile.force_n[0] == 120.0
+    assert shaped.strategy.force_profile.force_n[9] == 40.0
+    assert shaped.strategy.force_profile.force_n[1:9] == base.strategy.force_profile.force_n[1:9]
+    assert tune.gains_of_calibration(shaped, "force-profile")["force_n[9]"] == 40.0
+    # a calibration with other breakpoints is searched at those
+    three = tune.config_from_mapping(
+        {"strategy": {"force_profile": {"travel_mm": [0, 4, 9], "force_n": [1, 2, 3]}}}
+    )
+    assert list(tune.searched("force-profile", three)[1]) == [
+        "force_n[0]",
+        "force_n[1]",
+        "force_n[2]",
+    ]
+    with pytest.raises(TcuConfigError, match=r"strategy\.force_profile\.force_n\[2\] = 5000"):
+        tune.with_gains(three, "force-profile", {"force_n[2]": 5000.0})
 
 
 def test_conditions_cover_their_ranges_and_apply_to_the_plant() -> None:
@@ -123,3 +162,54 @@ def test_bad_arguments_are_one_line_errors(capsys, tmp_path: Path) -> None:
     assert "cannot write" in capsys.readouterr().err
     assert plant_sim_main(["tune", "dual-pi", "--params", str(tmp_path)]) == 2
     assert "cannot read parameter file" in capsys.readouterr().err
+
+
+SHIPPED_TUNED = (
+    Path(tune.__file__).resolve().parent.parent / "tcu" / "data" / "force_profile_tuned.toml"
+)
+
+
+def test_the_shipped_tuned_profile_does_what_docs_model_md_reports() -> None:
+    """The tuned profile of docs/model.md, rerun: at the nominal point no slower than constant
+    force (t_s and from the command) with the fuzzy dual-loop PI's jerk (within 3 %), which
+    misses the 0.85 target; over the 200 validation conditions of `plant-sim tune --seed 1`
+    every engagement completes and the 95th percentile of max |jerk| is within 10 % of the
+    fuzzy controller's."""
+    tuned = load_config(SHIPPED_TUNED)
+    assert tuned.strategy.engage == "force-profile"
+    base = TcuConfig()
+    params = load_params()
+    with tune.Evaluator(workers=2) as evaluator:
+        nominal = tune.compare(
+            {
+                "tuned": ("force-profile", tuned),
+                "fuzzy": ("fuzzy-dual-pi", base),
+                "constant": ("constant", base),
+            },
+            params,
+            evaluator,
+            [tune.NOMINAL_CONDITION],
+        )
+        validation = tune.compare(
+            {"tuned": ("force-profile", tuned), "fuzzy": ("fuzzy-dual-pi", base)},
+            params,
+            evaluator,
+            tune.sample_conditions(200, 1 + 1000),
+        )
+    report = tune.acceptance_report(nominal, validation)
+    assert report["nominal_t_s_at_most_constant"], report["nominal"]
+    assert report["nominal_jerk_ratio_to_fuzzy"] == pytest.approx(1.0, abs=0.03)
+    assert not report["nominal_jerk_at_most_0.85_fuzzy"]
+    assert report["validation_engaged"] == {"tuned": 200, "fuzzy": 200}
+    p95 = report["validation_p95_jerk"]
+    assert p95["tuned"] == pytest.approx(p95["fuzzy"], rel=0.10)
+
+
+def test_the_shipped_tuned_profile_gives_its_offline_kpis_over_the_bus() -> None:
+    calibration = load_config(SHIPPED_TUNED)
+    for scenario in (CosimScenario.single_shift(), CosimScenario.single_shift(downshift=True)):
+        on_bus = run_cosim(scenario, calibration).shifts[0].metrics
+        offline = run_offline(scenario, calibration).shifts[0][2]
+        assert on_bus.engaged and offline.engaged
+        for name in ("t_s_s", "jerk_max_m_s3", "work_j", "t_p_s"):
+            assert getattr(on_bus, name) == pytest.approx(getattr(offline, name), rel=0.05), name
