@@ -219,12 +219,10 @@ def write_outputs(
     runs: list[ControllerRun], rows: list[dict[str, Any]], out_dir: Path
 ) -> list[Path]:
     """Table CSV, per-strategy trace CSVs, and PNGs like Figs. 21-31."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    from plant_sim.figures import pyplot, save_figure
     from tcu.control.fuzzy import DELTA_KI_RULES, DELTA_KP_RULES, fired_rules
+
+    plt = pyplot()
 
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
@@ -263,11 +261,7 @@ def write_outputs(
     axes[0].set_title("Engagement with each shift-force strategy (Figs. 21-30)", fontsize=9)
     for ax in axes:
         ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    png = out_dir / "controllers.png"
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    written.append(png)
+    written.append(save_figure(fig, out_dir / "controllers.png"))
 
     fig, ax = plt.subplots(figsize=(6, 4))
     x = np.arange(len(rows))
@@ -277,11 +271,7 @@ def write_outputs(
     ax.set_ylabel("shift-motor work W [J]")
     ax.set_title("Shift-motor work per strategy (Fig. 31)", fontsize=9)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    png = out_dir / "controllers_work.png"
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    written.append(png)
+    written.append(save_figure(fig, out_dir / "controllers_work.png"))
 
     # the fuzzy outputs on the quantised domain (Figs. 28-29), centre-average defuzzified
     grid = np.linspace(-3.0, 3.0, 61)
@@ -299,11 +289,7 @@ def write_outputs(
         ax3.set_xlabel("e (quantised)")
         ax3.set_ylabel("de/dt (quantised)")
         ax3.set_zlabel(f"{name} (before scaling)")
-    fig.tight_layout()
-    png = out_dir / "controllers_fuzzy_surfaces.png"
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    written.append(png)
+    written.append(save_figure(fig, out_dir / "controllers_fuzzy_surfaces.png"))
     return written
 
 

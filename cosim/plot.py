@@ -5,15 +5,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")  # files only; no display needed
-
-import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Rectangle
 
 from cosim.run import CosimResult
+from plant_sim.figures import pyplot, save_figure
 
 _PHASE_COLOURS = {
     "TORQUE_REDUCTION": "#fde0c5",
@@ -33,6 +29,7 @@ def plot_shift(result: CosimResult, path: Path) -> None:
         raise ValueError("nothing was recorded to plot")
     trace = recorder.trace()
     t_ms = np.asarray(trace.time_s) * 1e3
+    plt = pyplot()
     fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
     panels = [
         (axes[0], [(np.asarray(trace.sleeve_position_m) * 1e3, "sleeve position")], "mm"),
@@ -82,7 +79,5 @@ def plot_shift(result: CosimResult, path: Path) -> None:
     fig.suptitle(
         f"Shift over CAN: {scenario.synchronizer} synchronizer, {strategy} ({scenario.time_mode})"
     )
-    fig.tight_layout(rect=(0, 0.04, 1, 0.97))
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, rect=(0, 0.04, 1, 0.97))

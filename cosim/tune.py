@@ -694,10 +694,9 @@ def write_outputs(
 ) -> list[Path]:
     import csv
 
-    import matplotlib
+    from plant_sim.figures import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
@@ -735,11 +734,7 @@ def write_outputs(
         ax.legend(fontsize=8)
     for ax in axes:
         ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    path = out_dir / "tune.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    written.append(path)
+    written.append(save_figure(fig, out_dir / "tune.png"))
     return written
 
 

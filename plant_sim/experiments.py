@@ -339,10 +339,9 @@ def write_outputs(
         w.writeheader()
         w.writerows(rows)
     written.append(table_path)
-    import matplotlib
+    from plant_sim.figures import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, axes = plt.subplots(4, 1, figsize=(8, 11), sharex=True)
     for r in results:
@@ -389,11 +388,7 @@ def write_outputs(
     )
     for ax in axes:
         ax.grid(True, alpha=0.3)
-    png = out_dir / f"{sweep.name}.png"
-    fig.tight_layout()
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    written.append(png)
+    written.append(save_figure(fig, out_dir / f"{sweep.name}.png"))
     return written
 
 
