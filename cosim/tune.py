@@ -477,6 +477,40 @@ def p95_jerk(runs: Sequence[dict[str, Any]]) -> float:
     return values[low] + frac * (values[low + 1] - values[low])
 
 
+def acceptance_runs(
+    strategy: str,
+    tuned: TcuConfig,
+    base: TcuConfig,
+    params: PlantParams,
+    evaluator: Evaluator,
+    *,
+    validate: int,
+    seed: int,
+) -> tuple[dict[str, list[dict[str, Any]]], dict[str, list[dict[str, Any]]]]:
+    """The runs :func:`acceptance_report` reads: tuned, fuzzy and constant force (``base``'s
+    gains) at the nominal point; tuned and fuzzy on ``validate`` random conditions drawn with
+    seed ``seed + 1000`` (none and empty lists if ``validate`` is 0)."""
+    nominal = compare(
+        {
+            "tuned": (strategy, tuned),
+            "fuzzy": ("fuzzy-dual-pi", base),
+            "constant": ("constant", base),
+        },
+        params,
+        evaluator,
+        [NOMINAL_CONDITION],
+    )
+    validation: dict[str, list[dict[str, Any]]] = {k: [] for k in nominal}
+    if validate:
+        validation = compare(
+            {"tuned": (strategy, tuned), "fuzzy": ("fuzzy-dual-pi", base)},
+            params,
+            evaluator,
+            sample_conditions(validate, seed + 1000),
+        )
+    return nominal, validation
+
+
 def acceptance_report(
     nominal: dict[str, list[dict[str, Any]]], validation: dict[str, list[dict[str, Any]]]
 ) -> dict[str, Any]:
@@ -621,27 +655,15 @@ def run(args: argparse.Namespace) -> int:
                 seed=args.seed,
                 log=say,
             )
-            nominal = compare(
-                {
-                    "tuned": (args.strategy, result.calibration),
-                    "fuzzy": ("fuzzy-dual-pi", base),
-                    "constant": ("constant", base),
-                },
+            nominal, validation = acceptance_runs(
+                args.strategy,
+                result.calibration,
+                base,
                 params,
                 ev,
-                [NOMINAL_CONDITION],
+                validate=args.validate,
+                seed=args.seed,
             )
-            validation: dict[str, list[dict[str, Any]]] = {k: [] for k in nominal}
-            if args.validate:
-                validation = compare(
-                    {
-                        "tuned": (args.strategy, result.calibration),
-                        "fuzzy": ("fuzzy-dual-pi", base),
-                    },
-                    params,
-                    ev,
-                    sample_conditions(args.validate, args.seed + 1000),
-                )
     except (ClusterError, OSError) as exc:
         raise UserError(str(exc)) from None
     finally:

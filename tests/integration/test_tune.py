@@ -180,21 +180,8 @@ def test_the_shipped_tuned_profile_does_what_docs_model_md_reports() -> None:
     base = TcuConfig()
     params = load_params()
     with tune.Evaluator(workers=2) as evaluator:
-        nominal = tune.compare(
-            {
-                "tuned": ("force-profile", tuned),
-                "fuzzy": ("fuzzy-dual-pi", base),
-                "constant": ("constant", base),
-            },
-            params,
-            evaluator,
-            [tune.NOMINAL_CONDITION],
-        )
-        validation = tune.compare(
-            {"tuned": ("force-profile", tuned), "fuzzy": ("fuzzy-dual-pi", base)},
-            params,
-            evaluator,
-            tune.sample_conditions(200, 1 + 1000),
+        nominal, validation = tune.acceptance_runs(
+            "force-profile", tuned, base, params, evaluator, validate=200, seed=1
         )
     report = tune.acceptance_report(nominal, validation)
     assert report["nominal_t_s_at_most_constant"], report["nominal"]
