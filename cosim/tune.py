@@ -9,17 +9,22 @@ cluster with ``--scheduler``. Every candidate runs on the same set of conditions
 by Latin hypercube from :data:`CONDITION_RANGES`. Each run is one Section 5 engagement,
 :func:`cosim.controllers.run_controller_engagement`, with the TCU's own strategy code.
 
-Objective, to minimise (``objective_terms``), averaged over the conditions:
+Objective, to minimise (``objective_terms``), a weighted mean over the conditions:
 
     jerk(candidate) / jerk(fuzzy dual-loop PI, shipped gains)
-    + 20 * max(0, t_e(candidate) / t_e(constant force, shipped) - 1)
+    + 20 * max(0, t_e(candidate) / t_e(reference) - 1)
     + 10 * (1 if not engaged)
 
 where t_e is the time from the first force command to the engaged position: t_s plus the time
-spent leaving the neutral band, so a candidate cannot shorten its t_s with a slow start. Below
-1 means less jerk than the paper's best controller on average, with an engagement no slower
-than constant force. The references run on the same conditions. A condition that does
-not engage counts a jerk ratio of 3 and a lateness of 1 besides the penalty (33 in all).
+spent leaving the neutral band, so a candidate cannot shorten its t_s with a slow start.
+
+The conditions (``objective_points``) are the random ones, equally weighted, each timed against
+the fuzzy controller (less jerk than the paper's best controller, and no slower than it), and
+the nominal point (30 rpm, the shipped plant), carrying ``--nominal-share`` of the objective
+(default 0.5) and timed against constant force (the issue's target there: no slower than
+constant force). Below 1 means less jerk than the fuzzy controller on average at those
+engaging times. The references run on the same conditions. A condition that does not engage
+counts a jerk ratio of 3 and a lateness of 1 besides the penalty (33 in all).
 
 With ``--results FILE`` every finished shift is stored as it arrives, keyed by its parameters
 and condition (:mod:`plant_sim.sweep_store`). The search is seeded and deterministic, so
@@ -108,13 +113,17 @@ TUNABLE: dict[str, tuple[str, dict[str, Range]]] = {
 # The distribution of conditions. Speed difference from 25 rpm (below it the shipped model's
 # spring synchronizer butts, docs/model.md) to 60 rpm (the TCU's 45 rpm residual plus margin);
 # EM inertia over Table 5; stiffness around Table 10's 50 N*m/rad; sleeve mass +-20 % of the
-# shipped 1.4 kg; chamfer friction (ring and dog alike) over lubricated steel.
+# shipped 1.4 kg; chamfer friction (ring and dog alike) over lubricated steel; the sleeve
+# tooth's phase to the gaps when the stroke starts, which no TCU controls (a fraction of half a
+# pitch from a gap centre; the ends, a tooth centred on a gap or midway between two, are the
+# special cases left out).
 CONDITION_RANGES: dict[str, tuple[float, float]] = {
     "speed_difference_rpm": (25.0, 60.0),
     "powertrain.em_inertia_kg_m2": (0.13, 0.17),
     "spring.spring_stiffness_nm_rad": (40.0, 60.0),
     "sleeve.mass_kg": (1.12, 1.68),
     "chamfer_friction": (0.05, 0.11),
+    "sleeve.initial_phase_fraction": (0.1, 0.9),
 }
 
 
@@ -132,6 +141,10 @@ def searched(strategy: str, base: TcuConfig) -> tuple[str, dict[str, Range]]:
 
 NOMINAL_CONDITION: dict[str, float] = {"speed_difference_rpm": 30.0}
 LATENESS_PENALTY = 20.0
+# the nominal point's share of the objective: as much as all the random conditions together, so
+# the tuning keeps to constant force's engaging time there and the distribution still decides
+# how the force is shaped elsewhere
+NOMINAL_SHARE = 0.5
 NOT_ENGAGED_PENALTY = 10.0
 
 
@@ -309,29 +322,57 @@ def _ratio_or(value: float, reference: float, fallback: float) -> float:
 def objective_terms(
     runs: Sequence[dict[str, Any]],
     fuzzy: Sequence[dict[str, Any]],
-    constant: Sequence[dict[str, Any]],
+    time_reference: Sequence[dict[str, Any]],
+    weights: Sequence[float] | None = None,
 ) -> dict[str, float]:
-    """The objective (module docstring) and its parts, over matching lists of runs."""
-    jerk_terms, late_terms, missed = [], [], 0
-    for run, f, c in zip(runs, fuzzy, constant, strict=True):
+    """The objective (module docstring) and its parts: ``runs[i]``'s jerk against ``fuzzy[i]``'s,
+    its t_e against ``time_reference[i]``'s, weighted by ``weights[i]`` (equal by default)."""
+    jerk_terms, late_terms, missed = [], [], []
+    for run, f, ref in zip(runs, fuzzy, time_reference, strict=True):
         if not run.get("engaged"):
-            missed += 1
+            missed.append(1.0)
             jerk_terms.append(3.0)
             late_terms.append(1.0)
             continue
+        missed.append(0.0)
         jerk_terms.append(_ratio_or(run["jerk_max_m_s3"], f["jerk_max_m_s3"], 3.0))
-        late = _ratio_or(run["command_to_engaged_s"], c["command_to_engaged_s"], 2.0)
+        late = _ratio_or(run["command_to_engaged_s"], ref["command_to_engaged_s"], 2.0)
         late_terms.append(max(0.0, late - 1.0))
-    n = max(1, len(runs))
-    jerk_ratio = sum(jerk_terms) / n
-    lateness = sum(late_terms) / n
-    not_engaged = missed / n
+    w = [1.0] * len(jerk_terms) if weights is None else [float(x) for x in weights]
+    if len(w) != len(jerk_terms):
+        raise ValueError(f"{len(w)} weights for {len(jerk_terms)} runs")
+    total = sum(w) or 1.0
+
+    def mean(terms: list[float]) -> float:
+        return sum(x * y for x, y in zip(w, terms, strict=True)) / total
+
+    jerk_ratio, lateness, not_engaged = mean(jerk_terms), mean(late_terms), mean(missed)
     return {
         "objective": jerk_ratio + LATENESS_PENALTY * lateness + NOT_ENGAGED_PENALTY * not_engaged,
         "jerk_ratio": jerk_ratio,
         "lateness": lateness,
         "not_engaged": not_engaged,
     }
+
+
+def objective_points(
+    conditions: Sequence[dict[str, float]], nominal_share: float
+) -> tuple[list[dict[str, float]], list[float], list[str]]:
+    """The conditions the objective averages over, their weights, and each one's time
+    reference ("constant" or "fuzzy"): the nominal point first, carrying ``nominal_share`` of
+    the objective and timed against constant force, then the random ``conditions`` with equal
+    weights, timed against the fuzzy controller. ``nominal_share`` 0 leaves the nominal point
+    out."""
+    if not 0.0 <= nominal_share < 1.0:
+        raise ValueError(f"nominal share must be in [0, 1), got {nominal_share}")
+    points = list(conditions)
+    weights = [1.0] * len(points)
+    references = ["fuzzy"] * len(points)
+    if nominal_share > 0.0:
+        points.insert(0, dict(NOMINAL_CONDITION))
+        weights.insert(0, nominal_share * len(conditions) / (1.0 - nominal_share))
+        references.insert(0, "constant")
+    return points, weights, references
 
 
 @dataclass
@@ -372,23 +413,30 @@ def tune(
     evaluator: Evaluator,
     *,
     conditions: Sequence[dict[str, float]],
+    nominal_share: float = NOMINAL_SHARE,
     generations: int = 12,
     population: int = 6,
     seed: int = 1,
     log: Callable[[str], None] = lambda s: None,
 ) -> TuningResult:
-    """Differential evolution of ``strategy``'s gains over ``conditions``."""
+    """Differential evolution of ``strategy``'s gains over ``conditions`` and the nominal point
+    (:func:`objective_points`)."""
     from scipy.optimize import differential_evolution
 
     _, bounds = searched(strategy, base)
     names = list(bounds)
+    points, weights, time_references = objective_points(conditions, nominal_share)
 
     def runs_of(candidates: dict[str, tuple[str, TcuConfig]]) -> dict[str, list[dict[str, Any]]]:
-        return compare(candidates, params, evaluator, conditions)
+        return compare(candidates, params, evaluator, points)
 
     started = time.perf_counter()
     reference = runs_of({"fuzzy": ("fuzzy-dual-pi", base), "constant": ("constant", base)})
-    fuzzy, constant = reference["fuzzy"], reference["constant"]
+    fuzzy = reference["fuzzy"]
+    timed = [reference[name][i] for i, name in enumerate(time_references)]
+
+    def objective_of(runs: list[dict[str, Any]]) -> dict[str, float]:
+        return objective_terms(runs, fuzzy, timed, weights)
 
     def gains_of(unit_vector: Sequence[float]) -> dict[str, float]:
         return {n: bounds[n].at(float(u)) for n, u in zip(names, unit_vector, strict=True)}
@@ -402,9 +450,9 @@ def tune(
             str(i): (strategy, calibration_of(list(v))) for i, v in enumerate(population_units)
         }
         runs = runs_of(candidates)
-        return [objective_terms(runs[label], fuzzy, constant)["objective"] for label in candidates]
+        return [objective_of(runs[label])["objective"] for label in candidates]
 
-    start = objective_terms(runs_of({"start": (strategy, base)})["start"], fuzzy, constant)
+    start = objective_of(runs_of({"start": (strategy, base)})["start"])
     log(f"  start ({strategy}, calibration gains): objective {start['objective']:.4f}")
     history: list[float] = []
 
@@ -427,7 +475,7 @@ def tune(
     )
     gains = gains_of(found.x)
     tuned = engaging_with(with_gains(base, strategy, gains), strategy)
-    best = objective_terms(runs_of({"tuned": (strategy, tuned)})["tuned"], fuzzy, constant)
+    best = objective_of(runs_of({"tuned": (strategy, tuned)})["tuned"])
     if best["objective"] > start["objective"]:  # never hand back worse than the start
         tuned = engaging_with(base, strategy)
         gains = gains_of_calibration(base, strategy)
@@ -514,10 +562,9 @@ def acceptance_runs(
 def acceptance_report(
     nominal: dict[str, list[dict[str, Any]]], validation: dict[str, list[dict[str, Any]]]
 ) -> dict[str, Any]:
+    """The issue's acceptance figures; the validation ones only if ``validation`` has runs."""
     tuned, fuzzy, constant = (nominal[k][0] for k in ("tuned", "fuzzy", "constant"))
-    p95 = {k: p95_jerk(v) for k, v in validation.items()}
-    engaged = {k: sum(bool(r.get("engaged")) for r in v) for k, v in validation.items()}
-    return {
+    report: dict[str, Any] = {
         "nominal": {
             k: {
                 m: nominal[k][0].get(m)
@@ -532,10 +579,28 @@ def acceptance_report(
         "nominal_t_s_at_most_constant": tuned["t_s_s"] <= constant["t_s_s"]
         and tuned["command_to_engaged_s"] <= constant["command_to_engaged_s"],
         "validation_conditions": len(validation["tuned"]),
-        "validation_engaged": engaged,
-        "validation_p95_jerk": p95,
-        "validation_p95_jerk_below_fuzzy": p95["tuned"] < p95["fuzzy"],
     }
+    if validation["tuned"]:
+        p95 = {k: p95_jerk(v) for k, v in validation.items()}
+        report["validation_engaged"] = {
+            k: sum(bool(r.get("engaged")) for r in v) for k, v in validation.items()
+        }
+        report["validation_p95_jerk"] = p95
+        # the offline loop waits up to 0.6 s; the TCU's sequencer gives an engagement
+        # sequencer.engage_budget_s (0.3 s by default), so a slow one matters beyond its jerk
+        report["validation_slowest_engagement_s"] = {
+            k: max(
+                (
+                    float(r["command_to_engaged_s"])
+                    for r in v
+                    if r.get("engaged") and math.isfinite(r.get("command_to_engaged_s", math.nan))
+                ),
+                default=math.nan,
+            )
+            for k, v in validation.items()
+        }
+        report["validation_p95_jerk_below_fuzzy"] = p95["tuned"] < p95["fuzzy"]
+    return report
 
 
 def _writable(path: Path) -> bool:
@@ -561,7 +626,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--tcu-config", type=Path, help="TCU calibration to start from (default: Table 9 gains)"
     )
     parser.add_argument(
-        "--conditions", type=int, default=12, help="conditions per candidate (default 12)"
+        "--conditions",
+        type=int,
+        default=12,
+        help="random conditions per candidate, besides the nominal point (default 12)",
     )
     parser.add_argument(
         "--generations", type=int, default=12, help="differential-evolution generations (12)"
@@ -572,12 +640,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=6,
         help="population per searched parameter (scipy's popsize, default 6)",
     )
+    parser.add_argument(
+        "--nominal-share",
+        type=float,
+        default=NOMINAL_SHARE,
+        help="the nominal point's share of the objective, in [0, 1) "
+        f"(default {NOMINAL_SHARE}; 0: the random conditions alone)",
+    )
     parser.add_argument("--seed", type=int, default=1, help="seed of search and conditions")
     parser.add_argument(
         "--validate",
         type=int,
         default=200,
-        help="random conditions for the robustness check afterwards (default 200; 0: skip)",
+        help="random conditions for the robustness check afterwards (default 200; 0: skip it, "
+        "the nominal comparison is still reported)",
     )
     parser.add_argument("--write", type=Path, help="write the tuned TCU calibration TOML here")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
@@ -610,6 +686,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--validate must be >= 0 and --workers >= 1")
     if args.seed < 0:
         raise UserError("--seed must be >= 0")
+    if not 0.0 <= args.nominal_share < 1.0:  # also refuses nan
+        raise UserError(f"--nominal-share must be in [0, 1), got {args.nominal_share}")
     # a long run must not end in an unwritable output: check both before it starts
     if args.write is not None and not _writable(args.write):
         raise UserError(f"cannot write {args.write} (missing directory or no permission)")
@@ -642,7 +720,8 @@ def run(args: argparse.Namespace) -> int:
         ) as ev:
             say(
                 f"tuning {args.strategy}: {len(searched(args.strategy, base)[1])} parameters, "
-                f"{len(conditions)} conditions, {args.generations} generations"
+                f"{len(conditions)} conditions and the nominal point "
+                f"({args.nominal_share:.0%} of the objective), {args.generations} generations"
             )
             result = tune(
                 args.strategy,
@@ -650,6 +729,7 @@ def run(args: argparse.Namespace) -> int:
                 base,
                 ev,
                 conditions=conditions,
+                nominal_share=args.nominal_share,
                 generations=args.generations,
                 population=args.population,
                 seed=args.seed,
@@ -680,14 +760,15 @@ def run(args: argparse.Namespace) -> int:
         "shifts_run": result.shifts_run,
         "seconds": round(result.elapsed_s, 1),
         "conditions": conditions,
+        "nominal_share": args.nominal_share,
         "condition_ranges": CONDITION_RANGES,
     }
-    if args.validate:
-        report["acceptance"] = acceptance_report(nominal, validation)
+    report["acceptance"] = acceptance_report(nominal, validation)
     if args.write is not None:
         header = (
             f"TCU calibration tuned by `plant-sim tune {args.strategy}` "
-            f"(seed {args.seed}, {len(conditions)} conditions, {len(result.history)} generations, "
+            f"(seed {args.seed}, {len(conditions)} conditions, nominal share "
+            f"{args.nominal_share:g}, {len(result.history)} generations, "
             f"population {args.population})\n"
             f"objective {result.objective['objective']:.4f} "
             f"(start {result.start_objective['objective']:.4f}); see docs/model.md"
@@ -785,6 +866,7 @@ def format_report(report: dict[str, Any]) -> str:
             f"from the command <= constant's: "
             f"{'met' if acc['nominal_t_s_at_most_constant'] else 'not met'}"
         )
+    if acc and "validation_p95_jerk" in acc:
         p95 = acc["validation_p95_jerk"]
         lines.append(
             f"  {acc['validation_conditions']} random conditions: p95 max|jerk| tuned "
@@ -792,5 +874,7 @@ def format_report(report: dict[str, Any]) -> str:
             f"({'below' if acc['validation_p95_jerk_below_fuzzy'] else 'not below'}; a missed "
             "engagement counts as the worst); engaged "
             + ", ".join(f"{k} {v}" for k, v in acc["validation_engaged"].items())
+            + "; slowest engagement from the command "
+            + ", ".join(f"{k} {v:.3f} s" for k, v in acc["validation_slowest_engagement_s"].items())
         )
     return "\n".join(lines)

@@ -339,9 +339,12 @@ class ForceProfileConfig(_Section):
 
     SECTION: ClassVar[str] = "strategy.force_profile"
     travel_mm: tuple[float, ...] = _numbers(
-        (0.0, 1.0, 2.0, 3.0, 3.6, 4.5, 6.0, 7.5, 9.0, 10.0), 0.0, 30.0, "mm"
+        (0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.3, 3.6, 4.0, 4.5, 5.0, 5.5, 6.0, 7.0, 8.0, 9.0, 10.0),
+        0.0,
+        30.0,
+        "mm",
     )
-    force_n: tuple[float, ...] = _numbers((250.0,) * 10, 0.0, 2000.0, "N")
+    force_n: tuple[float, ...] = _numbers((250.0,) * 18, 0.0, 2000.0, "N")
     # stall boost: the force is at least stall_force_n once the travel has not passed its
     # furthest point by stall_advance_mm for stall_time_s, until it does (0 N: off)
     stall_time_s: float = _num(0.04, 0.001, 1.0, "s")

@@ -3,6 +3,7 @@ writes, and that calibration over the bus."""
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -35,6 +36,31 @@ def test_the_objective_rewards_less_jerk_and_punishes_a_slower_engagement() -> N
     )
     assert missed["not_engaged"] == 0.5
     assert missed["objective"] > better["objective"] + tune.NOT_ENGAGED_PENALTY * 0.5 - 1e-9
+
+
+def test_weights_decide_each_conditions_share_of_the_objective() -> None:
+    fuzzy = [_run(10.0, 0.13), _run(10.0, 0.13)]
+    reference = [_run(9.0, 0.10), _run(9.0, 0.13)]
+    runs = [_run(5.0, 0.10), _run(10.0, 0.13)]  # half the jerk on the first, equal on the second
+    assert tune.objective_terms(runs, fuzzy, reference)["jerk_ratio"] == pytest.approx(0.75)
+    weighted = tune.objective_terms(runs, fuzzy, reference, [3.0, 1.0])
+    assert weighted["jerk_ratio"] == pytest.approx((3 * 0.5 + 1.0) / 4)
+    with pytest.raises(ValueError, match="1 weights for 2 runs"):
+        tune.objective_terms(runs, fuzzy, reference, [1.0])
+
+
+def test_the_nominal_point_carries_its_share_and_is_timed_against_constant_force() -> None:
+    conditions = tune.sample_conditions(6, seed=2)
+    points, weights, references = tune.objective_points(conditions, 0.25)
+    assert points[0] == tune.NOMINAL_CONDITION and points[1:] == conditions
+    assert weights[0] / sum(weights) == pytest.approx(0.25)
+    assert weights[1:] == [1.0] * 6
+    assert references == ["constant"] + ["fuzzy"] * 6
+    alone = tune.objective_points(conditions, 0.0)
+    assert alone == (conditions, [1.0] * 6, ["fuzzy"] * 6)
+    for share in (1.0, -0.1, math.nan):
+        with pytest.raises(ValueError, match="nominal share"):
+            tune.objective_points(conditions, share)
 
 
 def test_the_p95_counts_a_missed_engagement_as_the_worst_jerk() -> None:
@@ -151,11 +177,26 @@ def test_the_written_calibration_loads_and_matches_over_the_bus(tmp_path: Path, 
         assert getattr(on_bus, name) == pytest.approx(getattr(offline, name), rel=0.05), name
 
 
+def test_validate_0_skips_the_random_conditions_but_reports_the_nominal_point(capsys) -> None:
+    argv = ["tune", "constant", "--conditions", "1", "--generations", "1", "--population", "5"]
+    assert plant_sim_main([*argv, "--validate", "0", "--workers", "1", "--json"]) == 0
+    acceptance = json.loads(capsys.readouterr().out)["acceptance"]
+    assert set(acceptance["nominal"]) == {"tuned", "fuzzy", "constant"}
+    assert acceptance["nominal"]["constant"]["engaged"]
+    assert acceptance["validation_conditions"] == 0
+    assert "validation_p95_jerk" not in acceptance
+    assert plant_sim_main([*argv, "--validate", "0", "--workers", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "jerk tuned / fuzzy" in text and "random conditions" not in text
+
+
 def test_bad_arguments_are_one_line_errors(capsys, tmp_path: Path) -> None:
     assert plant_sim_main(["tune", "dual-pi", "--conditions", "0"]) == 2
     assert "--conditions must be >= 1" in capsys.readouterr().err
     assert plant_sim_main(["tune", "dual-pi", "--seed", "-1"]) == 2
     assert "--seed must be >= 0" in capsys.readouterr().err
+    assert plant_sim_main(["tune", "dual-pi", "--nominal-share", "1"]) == 2
+    assert "--nominal-share must be in [0, 1), got 1.0" in capsys.readouterr().err
     # an unwritable output is refused before the tuning runs, not after it
     missing = tmp_path / "no" / "such" / "dir" / "tuned.toml"
     assert plant_sim_main(["tune", "dual-pi", "--write", str(missing)]) == 2
@@ -171,10 +212,11 @@ SHIPPED_TUNED = (
 
 def test_the_shipped_tuned_profile_does_what_docs_model_md_reports() -> None:
     """The tuned profile of docs/model.md, rerun: at the nominal point no slower than constant
-    force (t_s and from the command) with the fuzzy dual-loop PI's jerk (within 3 %), which
-    misses the 0.85 target; over the 200 validation conditions of `plant-sim tune --seed 1`
-    every engagement completes and the 95th percentile of max |jerk| is within 10 % of the
-    fuzzy controller's."""
+    force (t_s and from the command) with 0.87 x the fuzzy dual-loop PI's jerk, short of the
+    0.85 target; over the 200 validation conditions of `plant-sim tune --seed 1` every
+    engagement completes, the 95th percentile of max |jerk| is below the fuzzy controller's,
+    and the slowest engagement takes longer than the TCU's engage budget (the caveat the docs
+    report)."""
     tuned = load_config(SHIPPED_TUNED)
     assert tuned.strategy.engage == "force-profile"
     base = TcuConfig()
@@ -185,11 +227,15 @@ def test_the_shipped_tuned_profile_does_what_docs_model_md_reports() -> None:
         )
     report = tune.acceptance_report(nominal, validation)
     assert report["nominal_t_s_at_most_constant"], report["nominal"]
-    assert report["nominal_jerk_ratio_to_fuzzy"] == pytest.approx(1.0, abs=0.03)
+    assert report["nominal_jerk_ratio_to_fuzzy"] == pytest.approx(0.870, abs=0.005)
     assert not report["nominal_jerk_at_most_0.85_fuzzy"]
     assert report["validation_engaged"] == {"tuned": 200, "fuzzy": 200}
     p95 = report["validation_p95_jerk"]
-    assert p95["tuned"] == pytest.approx(p95["fuzzy"], rel=0.10)
+    assert report["validation_p95_jerk_below_fuzzy"]
+    assert p95["tuned"] == pytest.approx(19.97, abs=0.05)
+    assert p95["fuzzy"] == pytest.approx(22.84, abs=0.05)
+    slowest = report["validation_slowest_engagement_s"]
+    assert slowest["tuned"] > base.sequencer.engage_budget_s > slowest["fuzzy"]
 
 
 def test_the_shipped_tuned_profile_gives_its_offline_kpis_over_the_bus() -> None:
