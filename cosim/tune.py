@@ -718,10 +718,14 @@ def run(args: argparse.Namespace) -> int:
         with Evaluator(
             workers, scheduler_of(args.scheduler), store, bar.update if bar else None
         ) as ev:
+            nominal_part = (
+                f" and the nominal point ({args.nominal_share:.0%} of the objective)"
+                if args.nominal_share > 0.0
+                else ""
+            )
             say(
                 f"tuning {args.strategy}: {len(searched(args.strategy, base)[1])} parameters, "
-                f"{len(conditions)} conditions and the nominal point "
-                f"({args.nominal_share:.0%} of the objective), {args.generations} generations"
+                f"{len(conditions)} conditions{nominal_part}, {args.generations} generations"
             )
             result = tune(
                 args.strategy,

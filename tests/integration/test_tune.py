@@ -188,6 +188,9 @@ def test_validate_0_skips_the_random_conditions_but_reports_the_nominal_point(ca
     assert plant_sim_main([*argv, "--validate", "0", "--workers", "1"]) == 0
     text = capsys.readouterr().out
     assert "jerk tuned / fuzzy" in text and "random conditions" not in text
+    assert "1 conditions and the nominal point (50% of the objective)" in text
+    assert plant_sim_main([*argv, "--validate", "0", "--workers", "1", "--nominal-share", "0"]) == 0
+    assert "of the objective)" not in capsys.readouterr().out  # left out of the objective
 
 
 def test_bad_arguments_are_one_line_errors(capsys, tmp_path: Path) -> None:
