@@ -18,13 +18,13 @@ synchronizer's response to those is strongly nonlinear, so its KPIs are not a 5 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Any, TypeVar
+from typing import Any, Protocol, TypeVar
 
 from can_io.codec import Codec
 from cosim.run import CosimScenario, with_strategy
 from plant_sim.driver import metric_config
 from plant_sim.metrics import ShiftMetrics, compute_metrics
-from plant_sim.nodes import TraceRecorder
+from plant_sim.nodes import ShiftEvent, TraceRecorder
 from plant_sim.params import PlantParams, load_params
 from plant_sim.plant import Plant, PlantInputs, PlantOutputs
 from tcu.config import TcuConfig
@@ -105,16 +105,33 @@ def _request_at(scenario: CosimScenario, time_s: float) -> int:
     return gear
 
 
+class RequestPlan(Protocol):
+    """Shift requests that react to the TCU (the healthy soak's driver): what the VCU sends
+    in VCU_Request at a time, told what the TCU answered in every tick, and when to stop."""
+
+    def request_at(self, time_s: float) -> int: ...
+
+    def observe(self, now_s: float, outputs: TcuOutputs) -> None: ...
+
+    @property
+    def done(self) -> bool: ...
+
+    @property
+    def events(self) -> list[ShiftEvent]: ...
+
+
 def _tcu_inputs(
     seen: dict[str, tuple[float, PlantOutputs]],
     scenario: CosimScenario,
     driver_torque_nm: float,
     now_s: float,
+    plan: RequestPlan | None = None,
 ) -> TcuInputs:
     sac = seen["SAC_Status"][1]
     inv = seen["INV_Status"][1]
     tsm = seen["TSM_Speeds"][1]
     request_time_s, _ = seen["VCU_Request"]
+    request = plan.request_at(request_time_s) if plan else _request_at(scenario, request_time_s)
     vehicle = seen["VCU_Vehicle"][1]
     return TcuInputs(
         time_s=now_s,
@@ -130,7 +147,7 @@ def _tcu_inputs(
         output_shaft_speed_rad_s=tsm.output_shaft_speed_rad_s,
         speed_valid=True,
         driver_torque_demand_nm=driver_torque_nm,
-        shift_request=ShiftRequest(_request_at(scenario, request_time_s)),
+        shift_request=ShiftRequest(request),
         vehicle_speed_m_s=vehicle.vehicle_speed_m_s,
         vehicle_accel_m_s2=vehicle.vehicle_accel_m_s2,
         vehicle_valid=True,
@@ -157,8 +174,15 @@ def run_offline(
     plant_params: PlantParams | None = None,
     *,
     bus_timing: bool = True,
+    plan: RequestPlan | None = None,
+    idle_dog_phase_fraction: float = 0.0,
 ) -> OfflineResult:
-    """Run ``scenario`` with the TCU core and the plant coupled directly (no CAN)."""
+    """Run ``scenario`` with the TCU core and the plant coupled directly (no CAN).
+
+    ``plan``: shift requests that react to the TCU instead of ``scenario.shifts`` (the run
+    ends early once the plan is done; ``shifts`` are then the plan's requests).
+    ``idle_dog_phase_fraction``: where the idle gear's dog teeth stand at the start
+    (:class:`plant_sim.plant.Plant`)."""
     codec = Codec()
     params = plant_params or load_params()
     core = TcuCore(with_strategy(calibration or TcuConfig(), scenario.strategy))
@@ -168,6 +192,7 @@ def run_offline(
         initial_gear=scenario.initial_gear,
         vehicle_speed_m_s=scenario.vehicle_speed_m_s,
         motor_torque_nm=scenario.driver_torque_nm,
+        idle_dog_phase_fraction=idle_dog_phase_fraction,
     )
     # the driver's demand as VCU_Request carries it (the plant sends the scenario's value)
     driver_nm = on_the_bus(
@@ -195,9 +220,11 @@ def run_offline(
         else:
             tcu_seen = {name: (now_s, outputs) for name in _PLANT_MESSAGES}
         if len(tcu_seen) == len(_PLANT_MESSAGES):
-            commands = core.step(_tcu_inputs(tcu_seen, scenario, driver_nm, now_s), TICK_S)
+            commands = core.step(_tcu_inputs(tcu_seen, scenario, driver_nm, now_s, plan), TICK_S)
             if commands_from is None:
                 commands_from = k
+            if plan is not None:
+                plan.observe(now_s, commands)
         else:
             commands = None  # INIT: no valid inputs yet, no command frames
         if commands is not None and (not phases or phases[-1][1] is not commands.phase):
@@ -225,11 +252,13 @@ def run_offline(
                 encoded = _as_encoded(codec, name, _PLANT_SIGNALS[name], outputs)
                 in_flight_to_tcu[name] = (now_s, encoded)
         in_flight_to_plant_previous, in_flight_to_plant = in_flight_to_plant, {}
+        if plan is not None and plan.done:
+            break
     shifts: list[tuple[float, int, ShiftMetrics]] = []
-    events = list(scenario.shifts)
+    events = list(plan.events if plan is not None else scenario.shifts)
     config = metric_config(params)
     for index, event in enumerate(events):
-        end_s = events[index + 1].at_s if index + 1 < len(events) else scenario.duration_s
+        end_s = events[index + 1].at_s if index + 1 < len(events) else plant.time_s
         trace = recorder.trace(event.at_s, end_s)
         if len(trace.time_s) >= 10:
             shifts.append((event.at_s, event.gear, compute_metrics(trace, event.gear, config)))

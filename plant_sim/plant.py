@@ -101,6 +101,7 @@ class Plant:
         speed_difference_rad_s: float = 0.0,
         target_gear: int = 2,
         record_every_s: float | None = None,
+        idle_dog_phase_fraction: float = 0.0,
     ) -> None:
         if synchronizer not in ("spring", "cone"):
             raise ParameterError(f"synchronizer must be 'spring' or 'cone', got {synchronizer!r}")
@@ -118,6 +119,10 @@ class Plant:
         if vehicle_speed_m_s < 0.0 or vehicle_speed_m_s > 70.0:
             raise ParameterError(
                 f"vehicle_speed_m_s must be within [0, 70] m/s, got {vehicle_speed_m_s}"
+            )
+        if not 0.0 <= idle_dog_phase_fraction < 1.0:
+            raise ParameterError(
+                f"idle_dog_phase_fraction must be within [0, 1), got {idle_dog_phase_fraction}"
             )
         if abs(speed_difference_rad_s) > 200.0:
             raise ParameterError(
@@ -143,7 +148,12 @@ class Plant:
             )
         else:
             self.x = in_gear_state(
-                params, self._syn, initial_gear, vehicle_speed_m_s, motor_torque_nm
+                params,
+                self._syn,
+                initial_gear,
+                vehicle_speed_m_s,
+                motor_torque_nm,
+                idle_dog_phase_fraction,
             )
         self._record_every = 0
         self._record: RecordBuffer | None = None
@@ -399,9 +409,18 @@ def neutral_state(
 
 
 def in_gear_state(
-    params: PlantParams, syn: int, gear: int, vehicle_speed_m_s: float, motor_torque_nm: float
+    params: PlantParams,
+    syn: int,
+    gear: int,
+    vehicle_speed_m_s: float,
+    motor_torque_nm: float,
+    idle_dog_phase_fraction: float = 0.0,
 ) -> np.ndarray:
-    """Gear ``gear`` engaged, EM in torque mode at ``motor_torque_nm``, quasi-steady state."""
+    """Gear ``gear`` engaged, EM in torque mode at ``motor_torque_nm``, quasi-steady state.
+
+    ``idle_dog_phase_fraction``: the idle gear's dog teeth (with its ring) stand that fraction
+    of a tooth pitch behind the sleeve teeth (0: in line), so the tooth phase that the next
+    engagement meets can be varied."""
     pt = params.powertrain
     sl = params.sleeve
     r = params.vehicle.wheel_radius_m
@@ -447,7 +466,7 @@ def in_gear_state(
         i_g = _ratio(params, g)
         off_idx = m.OFF_D1 if g == 1 else m.OFF_D2
         th_idx, w_idx = (m.TH_R1, m.W_R1) if g == 1 else (m.TH_R2, m.W_R2)
-        ph = phi_sd + doff if g == gear else 0.0
+        ph = phi_sd + doff if g == gear else idle_dog_phase_fraction * 2.0 * math.pi / sl.teeth
         x[off_idx] = x[m.TH_S] - ph - x[m.TH_G] / i_g
         th_dog = x[m.TH_G] / i_g + x[off_idx]
         if syn == m.SYNC_SPRING:

@@ -17,6 +17,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "tcu.commands.run",
     "tcu.commands.shift",
     "cosim.demo",  # needs the plant as well: lives in the co-simulation harness
+    "cosim.soak_command",
     "tcu.commands.busload",
 )
 

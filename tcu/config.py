@@ -180,7 +180,7 @@ class SequencerConfig(_Section):
     torque_reduction_budget_s: float = _num(0.3, 0.001, 10.0, "s")
     disengage_budget_s: float = _num(0.2, 0.001, 10.0, "s")
     speed_sync_budget_s: float = _num(1.0, 0.001, 10.0, "s")
-    engage_budget_s: float = _num(0.3, 0.001, 10.0, "s")
+    engage_budget_s: float = _num(0.5, 0.001, 10.0, "s")
     torque_restore_budget_s: float = _num(0.5, 0.001, 10.0, "s")
     safe_neutral_budget_s: float = _num(0.5, 0.001, 10.0, "s")
     # rate limit of the EM torque command in ramps (N·m/s)
@@ -234,6 +234,10 @@ class SequencerConfig(_Section):
     # the sleeve must stay beyond the engaged threshold this long before torque comes back
     # (a sleeve that bounces off the end stop is not engaged yet)
     engaged_hold_s: float = _num(0.005, 0.0, 0.1, "s")
+    # ... and not rebounding off the end stop faster than this (m/s): a sleeve on its way
+    # back out is not home, and torque on the dog flanks would then hold it short of the
+    # engaged position
+    engaged_rebound_max_m_s: float = _num(0.02, 0.0, 10.0, "m/s")
     # |motor/i_g - output shaft| allowed while in gear (at the output shaft)
     speed_plausibility_tolerance_rad_s: float = _num(10.0, 0.1, 1000.0, "rad/s")
     # how long a non-latching code (SHIFT_REJECTED, GUARD_LIMITED) stays visible
@@ -252,9 +256,9 @@ class SpeedSyncConfig(_Section):
     spring; the default is 45 rpm, see the field). The residual's sign is the shift's natural
     one: + towards gear 2 (upshift, the dog gear turns faster than the sleeve), - towards gear
     1, flipped when driving backwards.
-    SPEED_SYNCED: dw between 0 and the target, widened by ``tolerance_rad_s``, for ``hold_s``
-    (a normal shift comes from beyond the target, so about the residual is left; an abort to
-    the old gear, already synchronous, engages at once).
+    SPEED_SYNCED: dw within ``tolerance_rad_s`` of the target for ``hold_s`` (a normal shift
+    comes from beyond the target; a retry or an abort, whose engagement took the speed
+    difference away, is brought back to the residual first: engaging without it butts).
     ``mode = "torque"``: the TCU's PI on dw - target requests a torque; ``mode = "speed"``: the
     TCU requests the motor speed i_target * (output shaft + target) and the inverter closes
     the loop.
@@ -270,6 +274,40 @@ class SpeedSyncConfig(_Section):
     kp_nm_per_rad_s: float = _num(6.0, 0.0, 1e4, "N·m/(rad/s)")
     ki_nm_per_rad: float = _num(30.0, 0.0, 1e5, "N·m/rad")
     torque_limit_nm: float = _num(100.0, 0.0, 2000.0, "N·m")
+
+
+@dataclass(frozen=True, slots=True)
+class ToothButtConfig(_Section):
+    """Tooth-on-tooth contact in ENGAGE: detected from the measured stroke, resolved by turning
+    the dog gear under a relieved sleeve, then pushed again.
+
+    A butt: the sleeve has travelled at least ``min_travel_m`` towards the target (short of it
+    nothing but a jammed actuator stops it), has not advanced its furthest travel of the push
+    by ``advance_m`` for ``stall_time_s`` while the engagement force (≥ ``force_min_n``)
+    pushes towards the target, and the speed difference is within
+    ``speed_difference_max_rad_s`` of zero: nothing turns the teeth apart (with more, the
+    relative rotation brings a gap within a tooth pitch, and a synchronizer that is removing
+    it is synchronising, not butting). Resolution: no shift force for ``relief_s``, then
+    ``torque_nm`` of EM torque for ``pulse_s`` in the sense of the synchronisation target (it
+    turns the dog gear against the sleeve and, on a spring synchronizer, winds the spring the
+    way that opens the slots), then
+    the engagement strategy pushes again from the measured state and the ENGAGE budget starts
+    anew. At most ``attempts`` per entry of ENGAGE; the budget timeout and its retry follow.
+    ``attempts = 0`` turns the handling off.
+    """
+
+    SECTION: ClassVar[str] = "tooth_butt"
+    attempts: int = _num(3, 0, 20, "")
+    # the shipped synchronizer's first contact (guide-ring roofs) is at 1.1 mm
+    min_travel_m: float = _num(0.0008, 0.0, 0.03, "m")
+    advance_m: float = _num(5e-5, 1e-6, 0.005, "m")
+    # longer than the shipped plant's wait on the dog chamfers (about 25 ms at 30 rpm)
+    stall_time_s: float = _num(0.035, 0.001, 1.0, "s")
+    force_min_n: float = _num(100.0, 0.0, 10000.0, "N")
+    speed_difference_max_rad_s: float = _num(1.0, 0.0, 100.0, "rad/s")
+    relief_s: float = _num(0.008, 0.0, 0.5, "s")
+    pulse_s: float = _num(0.02, 0.0, 0.5, "s")
+    torque_nm: float = _num(15.0, 0.0, 500.0, "N·m")
 
 
 @dataclass(frozen=True, slots=True)
@@ -428,6 +466,7 @@ class TcuConfig(_Section):
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     sequencer: SequencerConfig = field(default_factory=SequencerConfig)
     speed_sync: SpeedSyncConfig = field(default_factory=SpeedSyncConfig)
+    tooth_butt: ToothButtConfig = field(default_factory=ToothButtConfig)
     strategy: StrategyConfig = field(default_factory=StrategyConfig)
     guard: GuardConfig = field(default_factory=GuardConfig)
 
@@ -450,6 +489,11 @@ class TcuConfig(_Section):
                     f"limits.motor_torque_max_nm / sequencer.torque_ramp_rate_nm_s "
                     f"= {ramp_time_s:g} s"
                 )
+        if self.tooth_butt.torque_nm > self.speed_sync.torque_limit_nm:
+            raise TcuConfigError(
+                "tooth_butt.torque_nm must be at most speed_sync.torque_limit_nm "
+                f"({self.speed_sync.torque_limit_nm:g} N·m)"
+            )
         if self.speed_sync.torque_limit_nm > self.limits.motor_torque_max_nm:
             raise TcuConfigError(
                 "speed_sync.torque_limit_nm must be at most limits.motor_torque_max_nm "

@@ -86,6 +86,8 @@ class TcuCore:
         self.force_command_n = 0.0  # last cycle's guarded shift force (0 when disabled)
         self.last_vcu_request = ShiftRequest.NONE
         self.seen_entries = -1
+        self.seen_pushes = 0
+        self.butt_torque_nm = cfg.tooth_butt.torque_nm
         self.internal_error_count = 0
         self.last_valid = Validity(False, False, False, False)
 
@@ -181,7 +183,13 @@ class TcuCore:
         )
         if seq.phase_entries != self.seen_entries:
             self.seen_entries = seq.phase_entries
+            self.seen_pushes = seq.push_count
             self._on_phase_entry(phase, inputs, valid)
+        elif seq.push_count != self.seen_pushes:
+            # a tooth butt resolved: the engagement pushes again from the measured state
+            self.seen_pushes = seq.push_count
+            self._on_phase_entry(phase, inputs, valid)
+        butt_stage = seq.butt_stage if phase is P.ENGAGE else None
 
         position_m = inputs.sleeve_position_m
         velocity_m_s = inputs.sleeve_velocity_m_s
@@ -207,6 +215,8 @@ class TcuCore:
                 if beyond or phase is P.TORQUE_RESTORE:
                     # at the end stop: hold it there while torque comes back
                     force_n = math.copysign(self.hold_force_n, target_m)
+                elif butt_stage is not None:
+                    force_n = 0.0  # tooth on tooth: relieved while the dog gear is turned
                 else:
                     force_n = self.engage_strategy.update(target_m, position_m, velocity_m_s, dt_s)
             elif phase is P.DISENGAGE or (phase is P.SAFE_NEUTRAL and not seq.neutral_confirmed):
@@ -229,6 +239,12 @@ class TcuCore:
                     self.torque_command_nm = 0.0
                     speed_request_rad_s = (inputs.output_shaft_speed_rad_s + target_rad_s) * ratio
                     mode = MotorMode.SPEED
+        elif butt_stage == "pulse" and valid.inverter and valid.speed:
+            # turn the dog gear against the sleeve in the sense of the synchronisation target
+            target_rad_s = seq.sync_target_rad_s(inputs, valid)
+            if math.isfinite(target_rad_s):
+                self.torque_command_nm = math.copysign(self.butt_torque_nm, target_rad_s)
+                mode = MotorMode.TORQUE
         else:
             self.torque_command_nm = 0.0
         if mode is MotorMode.OFF:

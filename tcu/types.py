@@ -93,6 +93,7 @@ class FaultCode(IntEnum):
     INVERTER_REPORTED_FAULT = 12
     GUARD_LIMITED = 13  # a command was clipped by the output guard (not latching)
     SHIFT_REJECTED = 14  # request invalid in the current state (not latching)
+    TOOTH_BUTT = 15  # sleeve tooth on tooth in ENGAGE, being resolved (not latching)
 
 
 @dataclass(frozen=True, slots=True)

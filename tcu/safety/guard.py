@@ -26,7 +26,9 @@ rule. Rules (x = sleeve position, s = +1 for gear 2 / -1 for gear 1, F = shift f
    synchronise, or a move to neutral, pushes the sleeve from just beyond neutral across into
    that gear's synchronizer.
 3. Motor torque within the phase's limit: motor_torque_max_nm in IN_GEAR, TORQUE_REDUCTION and
-   TORQUE_RESTORE, speed_sync.torque_limit_nm in SPEED_SYNC, zero elsewhere. Where the limit
+   TORQUE_RESTORE, speed_sync.torque_limit_nm in SPEED_SYNC, tooth_butt.torque_nm in ENGAGE
+   while no shift force is commanded and the sleeve is short of the engaged threshold (the
+   tooth-butt pulse), zero elsewhere. Where the limit
    is zero the mode is forced to OFF. SPEED mode only in SPEED_SYNC; speed request within
    ±limits.motor_speed_max_rad_s; non-finite values become 0.
 
@@ -76,6 +78,8 @@ class OutputGuard:
         for phase in (P.IN_GEAR, P.TORQUE_REDUCTION, P.TORQUE_RESTORE):
             self.torque_limit_nm[phase] = torque_max
         self.torque_limit_nm[P.SPEED_SYNC] = config.speed_sync.torque_limit_nm
+        # ENGAGE: only the tooth-butt pulse, under a relieved sleeve (see check)
+        self.butt_torque_max_nm = config.tooth_butt.torque_nm
         self.sleeve_mass_kg = config.guard.sleeve_mass_kg
         self.coast_time_s = config.guard.coast_time_s
         self.actuator_lag_s = config.sequencer.actuator_lag_s
@@ -269,6 +273,10 @@ class OutputGuard:
                     limited = True
         # --- motor
         torque_limit = self.torque_limit_nm[phase]
+        if phase is P.ENGAGE and force_n == 0.0 and abs(position_m) < self.engaged_threshold_m:
+            # a tooth-butt pulse turns the dog gear while the sleeve is not pushed into the
+            # teeth and not engaged: nothing carries the torque to the wheels
+            torque_limit = self.butt_torque_max_nm if position_valid else 0.0
         if not math.isfinite(torque_nm):
             torque_nm = 0.0
             limited = True

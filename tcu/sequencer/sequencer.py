@@ -36,7 +36,9 @@ _IN_GEAR_PHASES = frozenset({P.IN_GEAR, P.TORQUE_REDUCTION, P.TORQUE_RESTORE})
 # phases in which the shift force moves a free sleeve (no blocker holds it back)
 _FREE_MOVE_PHASES = frozenset({P.DISENGAGE, P.SAFE_NEUTRAL})
 
-TRANSIENT_CODES = frozenset({FaultCode.GUARD_LIMITED, FaultCode.SHIFT_REJECTED})
+TRANSIENT_CODES = frozenset(
+    {FaultCode.GUARD_LIMITED, FaultCode.SHIFT_REJECTED, FaultCode.TOOTH_BUTT}
+)
 OUTPUT_SPEED_STEP_MAX_RAD_S = 40.0
 """Largest plausible change of the output-shaft speed between two TSM readings (1 ms apart;
 sized when they were 5 ms apart, which it still covers). The vehicle itself changes it by
@@ -128,6 +130,15 @@ class Sequencer:
         self._last_output_speed_rad_s: float | None = None
         self.last_events: list[Event] = []
         self._position_m = 0.0
+        # tooth butt (see _tooth_butt): resolutions left in this ENGAGE, the time into the
+        # current one (None: pushing), the pushes begun (the core re-seeds the strategy on a
+        # change) and the stall watch: reference travel (m), time stalled
+        self.butt_attempts_left = 0
+        self.butt_resolving_s: float | None = None
+        self.butt_count = 0
+        self.push_count = 0
+        self._stall_reference: float | None = None
+        self.stall_s = 0.0
 
     # ----------------------------------------------------------------- external requests
     def request(self, gear: ShiftRequest) -> None:
@@ -268,20 +279,26 @@ class Sequencer:
                 events.append((Event.NEUTRAL_REACHED, none))
         elif phase is P.SPEED_SYNC:
             dw = self.speed_difference_rad_s(inputs, valid, self.target_gear)
-            # synchronised: dw between zero and the residual target (same sign), widened by
-            # the tolerance; the PI aims at the target, so a normal shift enters this window
-            # from beyond the target and engages with about the residual left (NaN never syncs)
+            # synchronised: dw at the residual target within the tolerance; a normal shift
+            # comes from beyond it, a retry whose engagement took the residual away is brought
+            # back to it (engaging without it butts; NaN never syncs)
             target = self.sync_target_rad_s(inputs, valid)
-            tolerance = cfg.speed_sync.tolerance_rad_s
-            within = min(0.0, target) - tolerance < dw < max(0.0, target) + tolerance
+            within = abs(dw - target) <= cfg.speed_sync.tolerance_rad_s
             self.sync_hold_s = self.sync_hold_s + dt_s if within else 0.0
             if within and self.sync_hold_s >= cfg.speed_sync.hold_s:
                 events.append((Event.SPEED_SYNCED, none))
         elif phase is P.ENGAGE:
-            engaged = valid.actuator and self._engaged_in(position_m, self.target_gear)
+            direction = 1.0 if self.target_gear is Gear.GEAR_2 else -1.0
+            engaged = (
+                valid.actuator
+                and self._engaged_in(position_m, self.target_gear)
+                and direction * inputs.sleeve_velocity_m_s >= -cfg.sequencer.engaged_rebound_max_m_s
+            )
             self.engaged_hold_s = self.engaged_hold_s + dt_s if engaged else 0.0
             if engaged and self.engaged_hold_s >= cfg.sequencer.engaged_hold_s - TIME_EPS_S:
                 events.append((Event.ENGAGED, none))
+            elif self._tooth_butt(inputs, valid, dt_s, force_command_n):
+                events.append((Event.TOOTH_BUTT, none))
         elif phase is P.TORQUE_RESTORE and torque_command_nm == torque_goal_nm:
             events.append((Event.TORQUE_RESTORED, none))
 
@@ -343,6 +360,52 @@ class Sequencer:
         if inputs.output_shaft_speed_rad_s < 0.0:
             sign = -sign
         return sign * self.config.speed_sync.residual_rad_s
+
+    @property
+    def butt_stage(self) -> str | None:
+        """``"relief"`` or ``"pulse"`` while a tooth butt is being resolved, else None."""
+        if self.butt_resolving_s is None:
+            return None
+        return "relief" if self.butt_resolving_s < self.config.tooth_butt.relief_s else "pulse"
+
+    def _tooth_butt(
+        self, inputs: TcuInputs, valid: Validity, dt_s: float, force_command_n: float
+    ) -> bool:
+        """True when the sleeve stands tooth on tooth (``tooth_butt`` in the calibration).
+
+        Also runs a resolution in progress: when relief and pulse are over, a new push begins
+        (``push_count``) with a fresh stall watch.
+        """
+        tb = self.config.tooth_butt
+        if self.butt_resolving_s is not None:
+            self.butt_resolving_s += dt_s
+            if self.butt_resolving_s >= tb.relief_s + tb.pulse_s - TIME_EPS_S:
+                self.butt_resolving_s = None
+                self.push_count += 1
+                self._stall_reference = None
+                self.stall_s = 0.0
+            return False
+        direction = 1.0 if self.target_gear is Gear.GEAR_2 else -1.0
+        travel_m = direction * inputs.sleeve_position_m
+        dw = self.speed_difference_rad_s(inputs, valid, self.target_gear)
+        pushing = direction * force_command_n >= tb.force_min_n
+        reference = self._stall_reference
+        if (
+            self.butt_attempts_left <= 0
+            or not valid.actuator
+            or not math.isfinite(dw)
+            or not pushing
+            or travel_m < tb.min_travel_m
+            or reference is None
+            or abs(travel_m - reference) > tb.advance_m
+            or abs(dw) > tb.speed_difference_max_rad_s
+        ):
+            # moving, turning, not pushed or not yet at a blocking position: watch anew
+            self._stall_reference = travel_m
+            self.stall_s = 0.0
+            return False
+        self.stall_s += dt_s
+        return self.stall_s >= tb.stall_time_s - TIME_EPS_S
 
     def _engaged_in(self, position_m: float, gear: Gear) -> bool:
         threshold = self.config.geometry.engaged_threshold_m
@@ -567,6 +630,12 @@ class Sequencer:
         if action is Action.MARK_ENGAGED:
             self.engaged_gear = self.target_gear
             return next_phase
+        if action is Action.RESOLVE_TOOTH_BUTT:
+            self.butt_attempts_left -= 1
+            self.butt_count += 1
+            self.butt_resolving_s = 0.0
+            self.phase_time_s = 0.0  # the ENGAGE budget covers the resolution and the new push
+            return next_phase
         if action is Action.COMPLETE_SHIFT:
             if self.target_gear is not self.old_gear:
                 self.shift_count += 1
@@ -585,6 +654,10 @@ class Sequencer:
         self.sync_hold_s = 0.0
         self.engaged_hold_s = 0.0
         self.implausible_s = 0.0
+        self.butt_attempts_left = self.config.tooth_butt.attempts if phase is P.ENGAGE else 0
+        self.butt_resolving_s = None
+        self._stall_reference = None
+        self.stall_s = 0.0
         if phase is P.INIT:
             self.engaged_gear = Gear.UNKNOWN
             self.target_gear = Gear.NEUTRAL

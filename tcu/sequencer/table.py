@@ -36,6 +36,7 @@ class Event(Enum):
     NEUTRAL_REACHED = auto()
     SPEED_SYNCED = auto()  # |dw| < threshold held for the debounce time
     ENGAGED = auto()
+    TOOTH_BUTT = auto()  # sleeve stalled tooth on tooth under the engagement force
     TORQUE_RESTORED = auto()
     SHIFT_REQUESTED = auto()  # a new, acceptable gear request
     SHIFT_REQUEST_INVALID = auto()  # a request that cannot be served now
@@ -52,6 +53,7 @@ class Action(Enum):
     RETRY_ENGAGE = auto()
     ABORT_TO_OLD_GEAR = auto()
     MARK_ENGAGED = auto()  # the target gear is mechanically engaged
+    RESOLVE_TOOTH_BUTT = auto()  # relieve, turn the dog gear, push again (fresh budget)
     COMPLETE_SHIFT = auto()  # back in gear; counts the shift if the gear changed
     HOLD_NEUTRAL = auto()  # SAFE_NEUTRAL reached neutral: stop the budget, hold
 
@@ -143,6 +145,8 @@ REACTIONS: dict[ShiftPhase, dict[Event, Reaction]] = {
     },
     P.ENGAGE: {
         E.ENGAGED: Reaction(P.TORQUE_RESTORE, A.MARK_ENGAGED),
+        # tooth on tooth is a normal event: resolved in the phase, shown but not latched
+        E.TOOTH_BUTT: Reaction(action=A.RESOLVE_TOOTH_BUTT, fault=F.TOOTH_BUTT),
         # blocked sleeve: back off to neutral, re-synchronise, engage again
         E.PHASE_TIMEOUT: Reaction(P.DISENGAGE, A.RETRY_ENGAGE, F.ENGAGE_TIMEOUT),
         E.INPUT_INVALID: _to_safe_neutral(),

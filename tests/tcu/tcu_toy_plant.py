@@ -37,6 +37,11 @@ class ToyPlant:
     actuator_lag_s: float = 0.003
     actuator_force_n: float = 0.0  # what the actuator delivers and reports
     block_always: bool = False  # engagement always blocked
+    # tooth on tooth: a sleeve reaching 1 mm towards a gear stands there until the dog gear has
+    # turned this far against it (0: no butting); released once per engagement
+    tooth_butt_turn_rad: float = 0.0
+    butt_turned_rad: float = 0.0
+    butt_released: bool = False
     driver_demand_nm: float = 80.0
     shift_request: ShiftRequest = ShiftRequest.NONE
 
@@ -72,6 +77,9 @@ class ToyPlant:
             speed_error = out.motor_speed_request_rad_s - self.motor_speed_rad_s
             goal = max(-100.0, min(100.0, 5.0 * speed_error))
         self.motor_torque_nm += (goal - self.motor_torque_nm) * min(1.0, dt_s / self.torque_tau_s)
+        if abs(self.x_m) < 0.0005:
+            self.butt_released = False
+            self.butt_turned_rad = 0.0
         # sleeve
         request = out.shift_force_request_n if out.shift_actuator_enable and not self.stuck else 0.0
         self.actuator_force_n += (request - self.actuator_force_n) * (
@@ -95,6 +103,10 @@ class ToyPlant:
             dw = self.motor_speed_rad_s / self.ratio(gear) - self.output_speed_rad_s
             approaching = self.v_m_s * sign > 0.0  # a sleeve leaving that gear is not blocked
             blocked = abs(dw) > self.block_dw_rad_s or self.block_always
+            if self.tooth_butt_turn_rad > 0.0 and not self.butt_released and along > 0.000999:
+                self.butt_turned_rad += abs(dw) * dt_s
+                self.butt_released = self.butt_turned_rad >= self.tooth_butt_turn_rad
+                blocked = blocked or (approaching and not self.butt_released)
             if 0.001 < along < 0.006 and approaching and blocked:
                 self.x_m = 0.001 * sign
                 self.v_m_s = 0.0

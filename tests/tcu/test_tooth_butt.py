@@ -1,0 +1,114 @@
+"""Tooth on tooth in ENGAGE: detected from the stroke, resolved by relief and a motor pulse."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+
+import pytest
+from tcu_toy_plant import ToyPlant, run
+
+from tcu.config import SpeedSyncConfig, TcuConfig, ToothButtConfig
+from tcu.core import TcuCore
+from tcu.types import FaultCode, Gear, MotorMode, ShiftPhase, ShiftRequest, TcuOutputs
+
+P = ShiftPhase
+# synchronised to (almost) no speed difference: nothing turns the teeth apart by itself
+NEAR_ZERO_RESIDUAL = TcuConfig(speed_sync=SpeedSyncConfig(residual_rad_s=0.2))
+
+
+def _shift_into_a_butt(
+    config: TcuConfig, turn_rad: float = 0.05
+) -> tuple[TcuCore, ToyPlant, list[TcuOutputs]]:
+    core = TcuCore(config)
+    toy = ToyPlant(tooth_butt_turn_rad=turn_rad)
+    run(core, toy, 0.05)
+    toy.shift_request = ShiftRequest.GEAR_2
+    return core, toy, run(core, toy, 2.0)
+
+
+def test_a_tooth_butt_is_relieved_turned_by_a_motor_pulse_and_the_shift_completes() -> None:
+    core, _toy, history = _shift_into_a_butt(NEAR_ZERO_RESIDUAL)
+    tb = core.config.tooth_butt
+    engage = [o for o in history if o.phase is P.ENGAGE]
+    butt = [i for i, o in enumerate(engage) if o.fault_code is FaultCode.TOOTH_BUTT]
+    assert butt, "the butt was not detected"
+    first = butt[0]
+    relief = round(tb.relief_s / 0.001)
+    pulse = round(tb.pulse_s / 0.001)
+    # relieved: no shift force and no motor torque, then the pulse towards gear 2 (+)
+    assert all(o.shift_force_request_n == 0.0 for o in engage[first : first + relief + pulse])
+    assert all(o.motor_mode is MotorMode.OFF for o in engage[first : first + relief])
+    torques = [o.motor_torque_request_nm for o in engage[first + relief : first + relief + pulse]]
+    assert torques == pytest.approx([tb.torque_nm] * pulse)
+    assert all(o.motor_mode is MotorMode.TORQUE for o in engage[first + relief : first + pulse])
+    # then it pushes again and the gear engages; the butt is shown, never latched
+    assert engage[first + relief + pulse + 5].shift_force_request_n > 0.0
+    last = history[-1]
+    assert last.phase is P.IN_GEAR and last.current_gear is Gear.GEAR_2
+    assert last.fault_code is FaultCode.NONE and core.sequencer.butt_count >= 1
+
+
+def test_without_the_butt_handling_the_same_shift_times_out() -> None:
+    config = dataclasses.replace(NEAR_ZERO_RESIDUAL, tooth_butt=ToothButtConfig(attempts=0))
+    core, _, history = _shift_into_a_butt(config, turn_rad=0.5)
+    assert any(o.fault_code is FaultCode.ENGAGE_TIMEOUT for o in history)
+    assert core.sequencer.butt_count == 0
+
+
+def test_a_turning_speed_difference_is_left_to_turn_the_teeth_apart() -> None:
+    # at the shipped residual the dog gear turns by itself: no butt, no pulse
+    core, _, history = _shift_into_a_butt(TcuConfig(), turn_rad=0.05)
+    assert core.sequencer.butt_count == 0
+    assert history[-1].phase is P.IN_GEAR and history[-1].current_gear is Gear.GEAR_2
+
+
+def test_the_attempts_are_bounded_and_a_permanent_butt_ends_in_the_timeout_path() -> None:
+    core, _, history = _shift_into_a_butt(NEAR_ZERO_RESIDUAL, turn_rad=1e9)
+    attempts = core.config.tooth_butt.attempts
+    engage_entries = sum(
+        1 for a, b in itertools.pairwise(history) if b.phase is P.ENGAGE and a.phase is not P.ENGAGE
+    )
+    assert core.sequencer.butt_count <= attempts * engage_entries
+    assert any(o.fault_code is FaultCode.ENGAGE_TIMEOUT for o in history)
+
+
+def test_a_sleeve_that_stops_short_of_any_synchronizer_contact_is_not_a_butt() -> None:
+    # a jammed actuator (the sleeve never leaves neutral) is the budget's business
+    core = TcuCore(NEAR_ZERO_RESIDUAL)
+    toy = ToyPlant()
+    run(core, toy, 0.05)
+    toy.shift_request = ShiftRequest.GEAR_2
+    history = run(core, toy, 0.3)
+    assert any(o.phase is P.SPEED_SYNC for o in history)
+    toy.stuck = True
+    history += run(core, toy, 1.0)
+    assert core.sequencer.butt_count == 0
+
+
+def test_the_guard_allows_motor_torque_in_engage_only_under_a_relieved_unengaged_sleeve() -> None:
+    from tcu.safety.guard import OutputGuard
+
+    config = TcuConfig()
+    guard = OutputGuard(config)
+    limit = config.tooth_butt.torque_nm
+
+    def torque(force_n: float, position_m: float) -> float:
+        out = guard.check(
+            P.ENGAGE,
+            position_m,
+            True,
+            49.8,
+            41.0,
+            True,
+            True,
+            force_n,
+            MotorMode.TORQUE,
+            100.0,
+            0.0,
+        )
+        return out.motor_torque_request_nm
+
+    assert torque(0.0, 0.002) == pytest.approx(limit)
+    assert torque(50.0, 0.002) == 0.0  # pushing into the teeth: no torque
+    assert torque(0.0, config.geometry.engaged_threshold_m) == 0.0  # engaged: no torque
