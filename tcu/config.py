@@ -136,6 +136,9 @@ class GeometryConfig(_Section):
     engaged_threshold_m: float = _num(0.0095, 0.0005, 0.03, "m")
     # |x| within this counts as neutral
     neutral_window_m: float = _num(0.0005, 0.00005, 0.01, "m")
+    # |x| from which the synchronizer's teeth can hold the sleeve (its first contact, the
+    # guide-ring roofs, is at 1.1 mm in the shipped plant); short of it nothing does
+    first_contact_m: float = _num(0.0008, 0.0, 0.03, "m")
     # |x| beyond this is physically impossible (sensor fault)
     travel_max_m: float = _num(0.012, 0.001, 0.05, "m")
 
@@ -281,9 +284,9 @@ class ToothButtConfig(_Section):
     """Tooth-on-tooth contact in ENGAGE: detected from the measured stroke, resolved by turning
     the dog gear under a relieved sleeve, then pushed again.
 
-    A butt: the sleeve has travelled at least ``min_travel_m`` towards the target (short of it
-    nothing but a jammed actuator stops it), has not advanced its furthest travel of the push
-    by ``advance_m`` for ``stall_time_s`` while the engagement force (≥ ``force_min_n``)
+    A butt: the sleeve has travelled at least ``geometry.first_contact_m`` towards the target
+    (short of it nothing but a jammed actuator stops it), its travel has stayed within
+    ``advance_m`` for ``stall_time_s`` while the engagement force (≥ ``force_min_n``)
     pushes towards the target, and the speed difference is within
     ``speed_difference_max_rad_s`` of zero: nothing turns the teeth apart (with more, the
     relative rotation brings a gap within a tooth pitch, and a synchronizer that is removing
@@ -298,8 +301,6 @@ class ToothButtConfig(_Section):
 
     SECTION: ClassVar[str] = "tooth_butt"
     attempts: int = _num(3, 0, 20, "")
-    # the shipped synchronizer's first contact (guide-ring roofs) is at 1.1 mm
-    min_travel_m: float = _num(0.0008, 0.0, 0.03, "m")
     advance_m: float = _num(5e-5, 1e-6, 0.005, "m")
     # longer than the shipped plant's wait on the dog chamfers (about 25 ms at 30 rpm)
     stall_time_s: float = _num(0.035, 0.001, 1.0, "s")

@@ -395,7 +395,7 @@ class Sequencer:
             or not valid.actuator
             or not math.isfinite(dw)
             or not pushing
-            or travel_m < tb.min_travel_m
+            or travel_m < self.config.geometry.first_contact_m
             or reference is None
             or abs(travel_m - reference) > tb.advance_m
             or abs(dw) > tb.speed_difference_max_rad_s
@@ -453,12 +453,14 @@ class Sequencer:
     ) -> bool:
         """True when the sleeve is pushed but its position reading does not move.
 
-        In DISENGAGE and SAFE_NEUTRAL nothing holds the sleeve against the push: fresh readings
+        In DISENGAGE and SAFE_NEUTRAL no blocker holds the sleeve against the push: fresh readings
         that stay within ``sequencer.frozen_position_tolerance_m`` of each other, with the
         reported velocity within ``frozen_position_velocity_max_m_s``, in two frames at least,
         while the reported force (counted from ``frozen_position_force_min_n``) adds up to
-        ``frozen_position_impulse_free_n_s`` (``..._end_stop_n_s`` at the end stop, where
-        breaking away is slow) mean a frozen sensor; a loop on a frozen reading pushes the
+        ``frozen_position_impulse_free_n_s`` short of ``geometry.first_contact_m``
+        (``..._end_stop_n_s`` beyond it, among the synchronizer's teeth, whose flanks a wound
+        guide ring presses, and at the end stop, where breaking away is slow) mean a frozen
+        sensor; a loop on a frozen reading pushes the
         sleeve across neutral into the other gear. Only fresh SAC_Status frames count
         (``actuator_age_s`` < dt), so lost frames (held values) are left to the RX timeout.
         Not in ENGAGE, where a blocker legitimately holds the sleeve still, and only a
@@ -490,7 +492,9 @@ class Sequencer:
         if pushing and force_n >= cfg.frozen_position_force_min_n:
             self.frozen_impulse_n_s += force_n * dt_s
             self.frozen_frames += 1
-        free = abs(x) < self.config.geometry.engaged_threshold_m
+        # short of the synchronizer nothing holds the sleeve; among its teeth (a wound guide
+        # ring's flanks) and at the end stop breaking away takes longer
+        free = abs(x) < self.config.geometry.first_contact_m
         needed_n_s = (
             cfg.frozen_position_impulse_free_n_s
             if free

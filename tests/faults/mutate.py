@@ -36,6 +36,19 @@ class Mutant:
 
 
 MUTANTS = (
+    # ---- tooth-butt handling (tcu/sequencer/sequencer.py)
+    Mutant(
+        "tooth_butt_never_detected",
+        "tcu/sequencer/sequencer.py",
+        "return self.stall_s >= tb.stall_time_s - TIME_EPS_S",
+        "return False",
+    ),
+    Mutant(
+        "tooth_butt_pulse_never_given",
+        "tcu/core.py",
+        "self.torque_command_nm = math.copysign(self.butt_torque_nm, target_rad_s)",
+        "self.torque_command_nm = 0.0",
+    ),
     # ---- output guard (tcu/safety/guard.py)
     Mutant(
         "guard_engage_zone_always_allowed",
@@ -213,6 +226,7 @@ def main(argv: list[str] | None = None) -> int:
         default=[
             "tests/tcu/test_tcu_core.py",
             "tests/tcu/test_tcu_guard.py",
+            "tests/tcu/test_tooth_butt.py",
             "tests/faults/test_fault_catalogue.py",
             "tests/faults/test_guard_backstop.py",
         ],
