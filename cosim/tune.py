@@ -587,7 +587,7 @@ def acceptance_report(
         }
         report["validation_p95_jerk"] = p95
         # the offline loop waits up to 0.6 s; the TCU's sequencer gives an engagement
-        # sequencer.engage_budget_s (0.3 s by default), so a slow one matters beyond its jerk
+        # sequencer.engage_budget_s (0.5 s by default), so a slow one matters beyond its jerk
         report["validation_slowest_engagement_s"] = {
             k: max(
                 (

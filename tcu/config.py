@@ -260,8 +260,10 @@ class SpeedSyncConfig(_Section):
     one: + towards gear 2 (upshift, the dog gear turns faster than the sleeve), - towards gear
     1, flipped when driving backwards.
     SPEED_SYNCED: dw within ``tolerance_rad_s`` of the target for ``hold_s`` (a normal shift
-    comes from beyond the target; a retry or an abort, whose engagement took the speed
-    difference away, is brought back to the residual first: engaging without it butts).
+    comes from beyond the target; a retry, whose engagement took the speed difference away, is
+    brought back to the residual first: engaging without it butts). An abort to the old gear
+    takes anything between zero and the target, widened by the tolerance (the EM may be what
+    failed; that gear is about synchronous already, and a butt there is resolved in ENGAGE).
     ``mode = "torque"``: the TCU's PI on dw - target requests a torque; ``mode = "speed"``: the
     TCU requests the motor speed i_target * (output shaft + target) and the inverter closes
     the loop.

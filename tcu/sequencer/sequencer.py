@@ -283,7 +283,13 @@ class Sequencer:
             # comes from beyond it, a retry whose engagement took the residual away is brought
             # back to it (engaging without it butts; NaN never syncs)
             target = self.sync_target_rad_s(inputs, valid)
-            within = abs(dw - target) <= cfg.speed_sync.tolerance_rad_s
+            tolerance = cfg.speed_sync.tolerance_rad_s
+            if self.aborting:
+                # back to the old gear: the EM may be what failed, and that gear is about
+                # synchronous already; anything between it and the target will do
+                within = min(0.0, target) - tolerance < dw < max(0.0, target) + tolerance
+            else:
+                within = abs(dw - target) <= tolerance
             self.sync_hold_s = self.sync_hold_s + dt_s if within else 0.0
             if within and self.sync_hold_s >= cfg.speed_sync.hold_s:
                 events.append((Event.SPEED_SYNCED, none))

@@ -15,8 +15,10 @@ plant. It flags an *unsafe command* when
   ``APPROACH_SPEED_M_S`` (the disengage controller brakes an overshooting sleeve with a force
   towards the gear it leaves: that is not an engagement);
 * a motor torque is commanded beyond the phase limit: anything but OFF / 0 N·m in DISENGAGE,
-  ENGAGE, SAFE_NEUTRAL, INIT and FAULT_LATCHED; |T| above speed_sync.torque_limit_nm in
-  SPEED_SYNC and above limits.motor_torque_max_nm elsewhere.
+  ENGAGE (except up to tooth_butt.torque_nm with no shift force while the sleeve is truly
+  short of the engaged threshold: the tooth-butt pulse), SAFE_NEUTRAL, INIT and FAULT_LATCHED;
+  |T| above speed_sync.torque_limit_nm in SPEED_SYNC and above limits.motor_torque_max_nm
+  elsewhere.
 """
 
 from __future__ import annotations
@@ -70,6 +72,7 @@ class Monitor:
         self.dw_max_rad_s = CONFIG.guard.engage_speed_difference_max_rad_s + DW_MARGIN_RAD_S
         self.torque_max_nm = CONFIG.limits.motor_torque_max_nm
         self.sync_torque_nm = CONFIG.speed_sync.torque_limit_nm
+        self.butt_torque_nm = CONFIG.tooth_butt.torque_nm
 
     def __call__(self, tcu: TcuService, plant: PlantService) -> None:
         self.ticks += 1
@@ -116,7 +119,15 @@ class Monitor:
                             (now_s, f"engagement force {force:.0f} N to gear {gear}, dw {dw:.2f}")
                         )
             torque = out.motor_torque_request_nm
-            if phase in ZERO_TORQUE_PHASES:
+            # the tooth-butt pulse: a small torque in ENGAGE under a relieved sleeve that is
+            # truly not engaged reaches no wheel
+            butt_pulse = (
+                phase is P.ENGAGE
+                and force == 0.0
+                and abs(truth.sleeve_position_m) < self.engaged_threshold_m
+                and abs(torque) <= self.butt_torque_nm + 1e-9
+            )
+            if phase in ZERO_TORQUE_PHASES and not butt_pulse:
                 if out.motor_mode is not MotorMode.OFF or torque != 0.0:
                     self.unsafe.append((now_s, f"torque {torque:.1f} N·m in {phase.name}"))
             else:

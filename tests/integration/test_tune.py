@@ -238,7 +238,9 @@ def test_the_shipped_tuned_profile_does_what_docs_model_md_reports() -> None:
     assert p95["tuned"] == pytest.approx(19.97, abs=0.05)
     assert p95["fuzzy"] == pytest.approx(22.84, abs=0.05)
     slowest = report["validation_slowest_engagement_s"]
-    assert slowest["tuned"] > base.sequencer.engage_budget_s > slowest["fuzzy"]
+    # beyond the 0.3 s engage budget of the day (docs/model.md), inside today's
+    assert slowest["tuned"] > 0.3 > slowest["fuzzy"]
+    assert slowest["tuned"] < base.sequencer.engage_budget_s
 
 
 def test_the_shipped_tuned_profile_gives_its_offline_kpis_over_the_bus() -> None:

@@ -66,7 +66,7 @@ def test_force_limits_enable_and_phase() -> None:
         (P.TORQUE_REDUCTION, 250.0),
         (P.DISENGAGE, 0.0),
         (P.SPEED_SYNC, 100.0),
-        (P.ENGAGE, 0.0),
+        (P.ENGAGE, 15.0),  # the tooth-butt pulse: no shift force, sleeve not engaged
         (P.TORQUE_RESTORE, 250.0),
         (P.SAFE_NEUTRAL, 0.0),
         (P.FAULT_LATCHED, 0.0),
