@@ -183,7 +183,7 @@ class SequencerConfig(_Section):
     torque_reduction_budget_s: float = _num(0.3, 0.001, 10.0, "s")
     disengage_budget_s: float = _num(0.2, 0.001, 10.0, "s")
     speed_sync_budget_s: float = _num(1.0, 0.001, 10.0, "s")
-    engage_budget_s: float = _num(0.5, 0.001, 10.0, "s")
+    engage_budget_s: float = _num(0.8, 0.001, 10.0, "s")
     torque_restore_budget_s: float = _num(0.5, 0.001, 10.0, "s")
     safe_neutral_budget_s: float = _num(0.5, 0.001, 10.0, "s")
     # rate limit of the EM torque command in ramps (N·m/s)
@@ -259,11 +259,13 @@ class SpeedSyncConfig(_Section):
     spring; the default is 45 rpm, see the field). The residual's sign is the shift's natural
     one: + towards gear 2 (upshift, the dog gear turns faster than the sleeve), - towards gear
     1, flipped when driving backwards.
-    SPEED_SYNCED: dw within ``tolerance_rad_s`` of the target for ``hold_s`` (a normal shift
-    comes from beyond the target; a retry, whose engagement took the speed difference away, is
-    brought back to the residual first: engaging without it butts). An abort to the old gear
-    takes anything between zero and the target, widened by the tolerance (the EM may be what
-    failed; that gear is about synchronous already, and a butt there is resolved in ENGAGE).
+    SPEED_SYNCED: dw in the target's sense between ``residual_min_rad_s`` and the target
+    (widened by ``tolerance_rad_s`` beyond it) for ``hold_s`` (a normal shift comes from beyond
+    the target, and one that overshoots towards zero still counts; a retry, whose engagement
+    took the speed difference away, is brought back first: engaging without it butts). An
+    abort to the old gear takes anything between zero and the target, widened by the tolerance
+    (the EM may be what failed; that gear is about synchronous already, and a butt there is
+    resolved in ENGAGE).
     ``mode = "torque"``: the TCU's PI on dw - target requests a torque; ``mode = "speed"``: the
     TCU requests the motor speed i_target * (output shaft + target) and the inverter closes
     the loop.
@@ -275,10 +277,13 @@ class SpeedSyncConfig(_Section):
     # at least ~25 rpm when the sleeve reaches the guide ring and loses some on the way
     residual_rad_s: float = _num(45.0 * RPM_TO_RAD_S, 0.0, 50.0, "rad/s")
     tolerance_rad_s: float = _num(5.0 * RPM_TO_RAD_S, 0.01, 20.0, "rad/s")
+    # the least residual an engagement starts with (the paper's 30 rpm; the shipped spring
+    # synchronizer butts below about 25 rpm)
+    residual_min_rad_s: float = _num(30.0 * RPM_TO_RAD_S, 0.0, 50.0, "rad/s")
     hold_s: float = _num(0.01, 0.0, 1.0, "s")
     kp_nm_per_rad_s: float = _num(6.0, 0.0, 1e4, "N·m/(rad/s)")
     ki_nm_per_rad: float = _num(30.0, 0.0, 1e5, "N·m/rad")
-    torque_limit_nm: float = _num(100.0, 0.0, 2000.0, "N·m")
+    torque_limit_nm: float = _num(200.0, 0.0, 2000.0, "N·m")
 
 
 @dataclass(frozen=True, slots=True)
@@ -290,15 +295,18 @@ class ToothButtConfig(_Section):
     (short of it nothing but a jammed actuator stops it), its travel has stayed within
     ``advance_m`` for ``stall_time_s`` while the engagement force (≥ ``force_min_n``)
     pushes towards the target, and the speed difference is within
-    ``speed_difference_max_rad_s`` of zero: nothing turns the teeth apart (with more, the
-    relative rotation brings a gap within a tooth pitch, and a synchronizer that is removing
-    it is synchronising, not butting). Resolution: no shift force for ``relief_s``, then
+    ``speed_difference_max_rad_s`` of zero and has changed by at most ``speed_change_max_rad_s``
+    meanwhile: nothing turns the teeth apart (with more, the relative rotation brings a gap
+    within a tooth pitch; a synchronizer that is still removing it is synchronising, not
+    butting). Resolution: no shift force for ``relief_s``, then
     ``torque_nm`` of EM torque for ``pulse_s`` in the sense of the synchronisation target (it
     turns the dog gear against the sleeve and, on a spring synchronizer, winds the spring the
     way that opens the slots), then
     the engagement strategy pushes again from the measured state and the ENGAGE budget starts
     anew. At most ``attempts`` per entry of ENGAGE; the budget timeout and its retry follow.
-    ``attempts = 0`` turns the handling off.
+    ``attempts = 0`` turns the resolution off. A push stalled for ``stall_time_s`` under less
+    than ``force_min_n`` (a loop near its target creeping against friction in the dog slots)
+    goes on with at least ``stall_push_force_n`` (then, still stalled, it is judged as above).
     """
 
     SECTION: ClassVar[str] = "tooth_butt"
@@ -307,10 +315,15 @@ class ToothButtConfig(_Section):
     # longer than the shipped plant's wait on the dog chamfers (about 25 ms at 30 rpm)
     stall_time_s: float = _num(0.035, 0.001, 1.0, "s")
     force_min_n: float = _num(100.0, 0.0, 10000.0, "N")
+    # a push stalled as long under less than force_min_n goes on with at least this
+    stall_push_force_n: float = _num(150.0, 0.0, 10000.0, "N")
     speed_difference_max_rad_s: float = _num(1.0, 0.0, 100.0, "rad/s")
+    # ... and changing by less than this meanwhile (a cone removes its last rad/s at about
+    # 14 rad/s^2, 0.5 rad/s in the stall time; DBC resolution 0.05 rad/s)
+    speed_change_max_rad_s: float = _num(0.2, 0.0, 100.0, "rad/s")
     relief_s: float = _num(0.008, 0.0, 0.5, "s")
-    pulse_s: float = _num(0.02, 0.0, 0.5, "s")
-    torque_nm: float = _num(15.0, 0.0, 500.0, "N·m")
+    pulse_s: float = _num(0.03, 0.0, 0.5, "s")
+    torque_nm: float = _num(50.0, 0.0, 500.0, "N·m")
 
 
 @dataclass(frozen=True, slots=True)
@@ -475,6 +488,11 @@ class TcuConfig(_Section):
 
     def _check(self) -> None:
         sync = self.speed_sync
+        if sync.residual_min_rad_s > sync.residual_rad_s:
+            raise TcuConfigError(
+                "speed_sync.residual_min_rad_s must be at most speed_sync.residual_rad_s "
+                f"({sync.residual_rad_s:g} rad/s)"
+            )
         if (
             self.guard.engage_speed_difference_max_rad_s
             < sync.residual_rad_s + sync.tolerance_rad_s

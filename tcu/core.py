@@ -88,6 +88,8 @@ class TcuCore:
         self.seen_entries = -1
         self.seen_pushes = 0
         self.butt_torque_nm = cfg.tooth_butt.torque_nm
+        self.sync_tolerance_rad_s = cfg.speed_sync.tolerance_rad_s
+        self.stall_push_force_n = cfg.tooth_butt.stall_push_force_n
         self.internal_error_count = 0
         self.last_valid = Validity(False, False, False, False)
 
@@ -219,6 +221,8 @@ class TcuCore:
                     force_n = 0.0  # tooth on tooth: relieved while the dog gear is turned
                 else:
                     force_n = self.engage_strategy.update(target_m, position_m, velocity_m_s, dt_s)
+                    if seq.push_boost and force_n * target_m > 0.0:
+                        force_n = math.copysign(max(abs(force_n), self.stall_push_force_n), force_n)
             elif phase is P.DISENGAGE or (phase is P.SAFE_NEUTRAL and not seq.neutral_confirmed):
                 force_n = self.disengage_strategy.update(0.0, position_m, velocity_m_s, dt_s)
 
@@ -240,10 +244,21 @@ class TcuCore:
                     speed_request_rad_s = (inputs.output_shaft_speed_rad_s + target_rad_s) * ratio
                     mode = MotorMode.SPEED
         elif butt_stage == "pulse" and valid.inverter and valid.speed:
-            # turn the dog gear against the sleeve in the sense of the synchronisation target
+            # give the dog gear the synchronisation residual back against the sleeve: it turns
+            # the teeth apart (a flat top is crossed in a fraction of a pitch's time); every
+            # second attempt the other way (a guide ring at its limiter turns only back)
+            ratio = self.ratios.get(seq.target_gear)
             target_rad_s = seq.sync_target_rad_s(inputs, valid)
-            if math.isfinite(target_rad_s):
-                self.torque_command_nm = math.copysign(self.butt_torque_nm, target_rad_s)
+            if seq.butt_reversed:
+                target_rad_s = -target_rad_s  # that way the teeth did not turn apart
+            if ratio is not None and math.isfinite(target_rad_s):
+                dw = inputs.motor_speed_rad_s / ratio - inputs.output_shaft_speed_rad_s
+                error_rad_s = target_rad_s - dw
+                # full pulse torque until the residual is reached, then none
+                reached = abs(error_rad_s) <= self.sync_tolerance_rad_s
+                self.torque_command_nm = (
+                    0.0 if reached else math.copysign(self.butt_torque_nm, error_rad_s)
+                )
                 mode = MotorMode.TORQUE
         else:
             self.torque_command_nm = 0.0

@@ -132,13 +132,17 @@ class Sequencer:
         self._position_m = 0.0
         # tooth butt (see _tooth_butt): resolutions left in this ENGAGE, the time into the
         # current one (None: pushing), the pushes begun (the core re-seeds the strategy on a
-        # change) and the stall watch: reference travel (m), time stalled
+        # change) and the stall watch: reference travel (m), time stalled, time stalled as a
+        # butt, and whether this push is boosted (stalled under a weak push)
         self.butt_attempts_left = 0
         self.butt_resolving_s: float | None = None
         self.butt_count = 0
         self.push_count = 0
         self._stall_reference: float | None = None
         self.stall_s = 0.0
+        self.butt_s = 0.0
+        self._butt_dw_rad_s = 0.0
+        self.push_boost = False
 
     # ----------------------------------------------------------------- external requests
     def request(self, gear: ShiftRequest) -> None:
@@ -279,8 +283,8 @@ class Sequencer:
                 events.append((Event.NEUTRAL_REACHED, none))
         elif phase is P.SPEED_SYNC:
             dw = self.speed_difference_rad_s(inputs, valid, self.target_gear)
-            # synchronised: dw at the residual target within the tolerance; a normal shift
-            # comes from beyond it, a retry whose engagement took the residual away is brought
+            # synchronised: dw between the least residual and the target; a normal shift comes
+            # from beyond the target, a retry whose engagement took the residual away is brought
             # back to it (engaging without it butts; NaN never syncs)
             target = self.sync_target_rad_s(inputs, valid)
             tolerance = cfg.speed_sync.tolerance_rad_s
@@ -289,7 +293,11 @@ class Sequencer:
                 # synchronous already; anything between it and the target will do
                 within = min(0.0, target) - tolerance < dw < max(0.0, target) + tolerance
             else:
-                within = abs(dw - target) <= tolerance
+                # the target's sense, at least the residual an engagement needs, at most the
+                # target (widened): a synchronisation that overshoots towards zero still counts
+                least = math.copysign(cfg.speed_sync.residual_min_rad_s, target)
+                beyond = math.copysign(abs(target) + tolerance, target)
+                within = min(least, beyond) <= dw <= max(least, beyond)
             self.sync_hold_s = self.sync_hold_s + dt_s if within else 0.0
             if within and self.sync_hold_s >= cfg.speed_sync.hold_s:
                 events.append((Event.SPEED_SYNCED, none))
@@ -374,12 +382,20 @@ class Sequencer:
             return None
         return "relief" if self.butt_resolving_s < self.config.tooth_butt.relief_s else "pulse"
 
+    @property
+    def butt_reversed(self) -> bool:
+        """The current resolution turns the dog gear against the synchronisation target's
+        sense (every second attempt in an ENGAGE: the first way did not free the teeth)."""
+        return (self.config.tooth_butt.attempts - self.butt_attempts_left) % 2 == 0
+
     def _tooth_butt(
         self, inputs: TcuInputs, valid: Validity, dt_s: float, force_command_n: float
     ) -> bool:
         """True when the sleeve stands tooth on tooth (``tooth_butt`` in the calibration).
 
-        Also runs a resolution in progress: when relief and pulse are over, a new push begins
+        A stall under less than ``force_min_n`` is not a butt: it sets ``push_boost`` (the core
+        then pushes with at least ``stall_push_force_n`` for the rest of the push). Also runs a
+        resolution in progress: when relief and pulse are over, a new push begins
         (``push_count``) with a fresh stall watch.
         """
         tb = self.config.tooth_butt
@@ -388,30 +404,50 @@ class Sequencer:
             if self.butt_resolving_s >= tb.relief_s + tb.pulse_s - TIME_EPS_S:
                 self.butt_resolving_s = None
                 self.push_count += 1
-                self._stall_reference = None
-                self.stall_s = 0.0
+                self._restart_stall_watch()
             return False
         direction = 1.0 if self.target_gear is Gear.GEAR_2 else -1.0
         travel_m = direction * inputs.sleeve_position_m
-        dw = self.speed_difference_rad_s(inputs, valid, self.target_gear)
-        pushing = direction * force_command_n >= tb.force_min_n
         reference = self._stall_reference
         if (
-            self.butt_attempts_left <= 0
-            or not valid.actuator
-            or not math.isfinite(dw)
-            or not pushing
+            not valid.actuator
+            or not direction * force_command_n > 0.0
             or travel_m < self.config.geometry.first_contact_m
             or reference is None
             or abs(travel_m - reference) > tb.advance_m
-            or abs(dw) > tb.speed_difference_max_rad_s
         ):
-            # moving, turning, not pushed or not yet at a blocking position: watch anew
+            # moving, not pushed towards the target or not yet at a blocking position
             self._stall_reference = travel_m
             self.stall_s = 0.0
+            self.butt_s = 0.0
             return False
         self.stall_s += dt_s
-        return self.stall_s >= tb.stall_time_s - TIME_EPS_S
+        if direction * force_command_n < tb.force_min_n:
+            # stalled under a weak push (a loop near its target, against friction in the
+            # slots): push firmly for the rest of this push, then judge
+            self.butt_s = 0.0
+            self.push_boost = self.push_boost or self.stall_s >= tb.stall_time_s - TIME_EPS_S
+            return False
+        dw = self.speed_difference_rad_s(inputs, valid, self.target_gear)
+        if (
+            self.butt_attempts_left <= 0
+            or not abs(dw) <= tb.speed_difference_max_rad_s
+            or self.butt_s == 0.0
+            or not abs(dw - self._butt_dw_rad_s) <= tb.speed_change_max_rad_s
+        ):
+            # a speed difference that turns the teeth apart, or one a synchronizer is still
+            # removing (a cone's last part), is not a butt (NaN: unknown); watch anew
+            self._butt_dw_rad_s = dw
+            self.butt_s = dt_s if abs(dw) <= tb.speed_difference_max_rad_s else 0.0
+            return False
+        self.butt_s += dt_s
+        return self.butt_s >= tb.stall_time_s - TIME_EPS_S
+
+    def _restart_stall_watch(self) -> None:
+        self._stall_reference = None
+        self.stall_s = 0.0
+        self.butt_s = 0.0
+        self.push_boost = False
 
     def _engaged_in(self, position_m: float, gear: Gear) -> bool:
         threshold = self.config.geometry.engaged_threshold_m
@@ -666,8 +702,7 @@ class Sequencer:
         self.implausible_s = 0.0
         self.butt_attempts_left = self.config.tooth_butt.attempts if phase is P.ENGAGE else 0
         self.butt_resolving_s = None
-        self._stall_reference = None
-        self.stall_s = 0.0
+        self._restart_stall_watch()
         if phase is P.INIT:
             self.engaged_gear = Gear.UNKNOWN
             self.target_gear = Gear.NEUTRAL

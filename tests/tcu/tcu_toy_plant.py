@@ -38,8 +38,12 @@ class ToyPlant:
     actuator_force_n: float = 0.0  # what the actuator delivers and reports
     block_always: bool = False  # engagement always blocked
     # tooth on tooth: a sleeve reaching 1 mm towards a gear stands there until the dog gear has
-    # turned this far against it (0: no butting); released once per engagement
+    # turned this far against it (0: no butting); released once per engagement. With
+    # ``synchronised_at_contact`` the contact takes the speed difference away first (as a
+    # synchronizer does), so nothing turns the teeth apart by itself
     tooth_butt_turn_rad: float = 0.0
+    synchronised_at_contact: bool = False
+    butt_locked: bool = False  # the dog gear cannot turn while the teeth butt (dw held at 0)
     butt_turned_rad: float = 0.0
     butt_released: bool = False
     driver_demand_nm: float = 80.0
@@ -104,7 +108,11 @@ class ToyPlant:
             approaching = self.v_m_s * sign > 0.0  # a sleeve leaving that gear is not blocked
             blocked = abs(dw) > self.block_dw_rad_s or self.block_always
             if self.tooth_butt_turn_rad > 0.0 and not self.butt_released and along > 0.000999:
-                self.butt_turned_rad += abs(dw) * dt_s
+                first = self.butt_turned_rad == 0.0
+                if (self.synchronised_at_contact and first) or self.butt_locked:
+                    self.motor_speed_rad_s = self.output_speed_rad_s * self.ratio(gear)
+                    dw = 0.0
+                self.butt_turned_rad += abs(dw) * dt_s + 1e-12
                 self.butt_released = self.butt_turned_rad >= self.tooth_butt_turn_rad
                 blocked = blocked or (approaching and not self.butt_released)
             if 0.001 < along < 0.006 and approaching and blocked:

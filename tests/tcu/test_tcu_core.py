@@ -88,15 +88,12 @@ def test_engagement_starts_only_below_the_speed_threshold() -> None:
     inputs, _ = history[first_engage]
     sync = core.config.speed_sync
     dw = inputs.motor_speed_rad_s / 1.2 - inputs.output_shaft_speed_rad_s
-    # about the residual is left for the synchronizer, on the upshift's (positive) side
-    assert (
-        sync.residual_rad_s - sync.tolerance_rad_s < dw < sync.residual_rad_s + sync.tolerance_rad_s
-    )
-    # synchronised for the debounce time before engaging
+    # at least the least residual and at most the target is left for the synchronizer, on the
+    # upshift's (positive) side, for the debounce time before engaging
     hold = round(sync.hold_s / 0.001)
     for inputs, _ in history[first_engage - hold + 1 : first_engage + 1]:
         dw = inputs.motor_speed_rad_s / 1.2 - inputs.output_shaft_speed_rad_s
-        assert -sync.tolerance_rad_s < dw < sync.residual_rad_s + sync.tolerance_rad_s
+        assert sync.residual_min_rad_s <= dw <= sync.residual_rad_s + sync.tolerance_rad_s
 
 
 def test_stuck_sleeve_aborts_to_the_old_gear() -> None:

@@ -65,8 +65,9 @@ def test_force_limits_enable_and_phase() -> None:
         (P.IN_GEAR, 250.0),
         (P.TORQUE_REDUCTION, 250.0),
         (P.DISENGAGE, 0.0),
-        (P.SPEED_SYNC, 100.0),
-        (P.ENGAGE, 15.0),  # the tooth-butt pulse: no shift force, sleeve not engaged
+        (P.SPEED_SYNC, TcuConfig().speed_sync.torque_limit_nm),
+        # the tooth-butt pulse: no shift force, sleeve not engaged
+        (P.ENGAGE, TcuConfig().tooth_butt.torque_nm),
         (P.TORQUE_RESTORE, 250.0),
         (P.SAFE_NEUTRAL, 0.0),
         (P.FAULT_LATCHED, 0.0),

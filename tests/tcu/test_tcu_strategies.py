@@ -163,6 +163,6 @@ def test_speed_sync_torque_opposes_the_speed_difference() -> None:
     controller = SpeedSyncController(SpeedSyncConfig())
     controller.reset()
     # motor too fast for the target gear (dw > 0) -> negative torque, limited
-    assert controller.update(50.0, 0.001) == -100.0
+    assert controller.update(50.0, 0.001) == -SpeedSyncConfig().torque_limit_nm
     controller.reset()
     assert controller.update(-1.0, 0.001) == pytest.approx(6.0 + 30.0 * 0.001)

@@ -8,27 +8,44 @@ import itertools
 import pytest
 from tcu_toy_plant import ToyPlant, run
 
-from tcu.config import SpeedSyncConfig, TcuConfig, ToothButtConfig
+from tcu.config import TcuConfig, ToothButtConfig
 from tcu.core import TcuCore
 from tcu.types import FaultCode, Gear, MotorMode, ShiftPhase, ShiftRequest, TcuOutputs
 
 P = ShiftPhase
-# synchronised to (almost) no speed difference: nothing turns the teeth apart by itself
-NEAR_ZERO_RESIDUAL = TcuConfig(speed_sync=SpeedSyncConfig(residual_rad_s=0.2))
 
 
 def _shift_into_a_butt(
-    config: TcuConfig, turn_rad: float = 0.05
-) -> tuple[TcuCore, ToyPlant, list[TcuOutputs]]:
+    config: TcuConfig | None = None,
+    turn_rad: float = 0.05,
+    synchronised: bool = True,
+    locked: bool = False,
+) -> tuple[TcuCore, list[TcuOutputs]]:
+    """An upshift whose sleeve meets the teeth at 1 mm; with ``synchronised`` the contact has
+    taken the speed difference away (nothing turns the teeth apart by itself); ``locked``: the
+    dog gear cannot turn at all while they butt."""
     core = TcuCore(config)
-    toy = ToyPlant(tooth_butt_turn_rad=turn_rad)
+    toy = ToyPlant(
+        tooth_butt_turn_rad=turn_rad, synchronised_at_contact=synchronised, butt_locked=locked
+    )
     run(core, toy, 0.05)
     toy.shift_request = ShiftRequest.GEAR_2
-    return core, toy, run(core, toy, 2.0)
+    return core, run(core, toy, 3.0)
+
+
+def _pulses(history: list[TcuOutputs]) -> list[list[float]]:
+    """The motor torque requests of each tooth-butt pulse (ENGAGE, motor in TORQUE mode)."""
+    pulses: list[list[float]] = []
+    for previous, out in itertools.pairwise(history):
+        if out.phase is P.ENGAGE and out.motor_mode is MotorMode.TORQUE:
+            if not (previous.phase is P.ENGAGE and previous.motor_mode is MotorMode.TORQUE):
+                pulses.append([])
+            pulses[-1].append(out.motor_torque_request_nm)
+    return pulses
 
 
 def test_a_tooth_butt_is_relieved_turned_by_a_motor_pulse_and_the_shift_completes() -> None:
-    core, _toy, history = _shift_into_a_butt(NEAR_ZERO_RESIDUAL)
+    core, history = _shift_into_a_butt()
     tb = core.config.tooth_butt
     engage = [o for o in history if o.phase is P.ENGAGE]
     butt = [i for i, o in enumerate(engage) if o.fault_code is FaultCode.TOOTH_BUTT]
@@ -36,54 +53,59 @@ def test_a_tooth_butt_is_relieved_turned_by_a_motor_pulse_and_the_shift_complete
     first = butt[0]
     relief = round(tb.relief_s / 0.001)
     pulse = round(tb.pulse_s / 0.001)
-    # relieved: no shift force and no motor torque, then the pulse towards gear 2 (+)
+    # relieved: no shift force and no motor torque, then the pulse towards gear 2 (+): full
+    # pulse torque until the synchronisation residual is back, none after
     assert all(o.shift_force_request_n == 0.0 for o in engage[first : first + relief + pulse])
     assert all(o.motor_mode is MotorMode.OFF for o in engage[first : first + relief])
     torques = [o.motor_torque_request_nm for o in engage[first + relief : first + relief + pulse]]
-    assert torques == pytest.approx([tb.torque_nm] * pulse)
-    assert all(o.motor_mode is MotorMode.TORQUE for o in engage[first + relief : first + pulse])
+    assert torques[0] == pytest.approx(tb.torque_nm)
+    assert set(torques) <= {tb.torque_nm, 0.0} and torques[-1] == 0.0
     # then it pushes again and the gear engages; the butt is shown, never latched
     assert engage[first + relief + pulse + 5].shift_force_request_n > 0.0
     last = history[-1]
     assert last.phase is P.IN_GEAR and last.current_gear is Gear.GEAR_2
-    assert last.fault_code is FaultCode.NONE and core.sequencer.butt_count >= 1
+    assert last.fault_code is FaultCode.NONE and core.sequencer.butt_count == 1
 
 
 def test_without_the_butt_handling_the_same_shift_times_out() -> None:
-    config = dataclasses.replace(NEAR_ZERO_RESIDUAL, tooth_butt=ToothButtConfig(attempts=0))
-    core, _, history = _shift_into_a_butt(config, turn_rad=0.5)
+    config = dataclasses.replace(TcuConfig(), tooth_butt=ToothButtConfig(attempts=0))
+    core, history = _shift_into_a_butt(config, locked=True)
     assert any(o.fault_code is FaultCode.ENGAGE_TIMEOUT for o in history)
-    assert core.sequencer.butt_count == 0
+    assert core.sequencer.butt_count == 0 and not _pulses(history)
 
 
 def test_a_turning_speed_difference_is_left_to_turn_the_teeth_apart() -> None:
-    # at the shipped residual the dog gear turns by itself: no butt, no pulse
-    core, _, history = _shift_into_a_butt(TcuConfig(), turn_rad=0.05)
-    assert core.sequencer.butt_count == 0
+    # the dog gear turns at the residual by itself: no butt, no pulse
+    core, history = _shift_into_a_butt(synchronised=False)
+    assert core.sequencer.butt_count == 0 and not _pulses(history)
     assert history[-1].phase is P.IN_GEAR and history[-1].current_gear is Gear.GEAR_2
 
 
-def test_the_attempts_are_bounded_and_a_permanent_butt_ends_in_the_timeout_path() -> None:
-    core, _, history = _shift_into_a_butt(NEAR_ZERO_RESIDUAL, turn_rad=1e9)
+def test_attempts_alternate_the_sense_are_bounded_and_a_permanent_butt_times_out() -> None:
+    core, history = _shift_into_a_butt(turn_rad=1e9, locked=True)
     attempts = core.config.tooth_butt.attempts
-    engage_entries = sum(
-        1 for a, b in itertools.pairwise(history) if b.phase is P.ENGAGE and a.phase is not P.ENGAGE
-    )
-    assert core.sequencer.butt_count <= attempts * engage_entries
+    first_engage = [o for o in itertools.takewhile(lambda o: o.phase is not P.DISENGAGE,
+                                                    itertools.dropwhile(
+                                                        lambda o: o.phase is not P.ENGAGE,
+                                                        history))]  # fmt: skip
+    pulses = _pulses(first_engage)
+    assert len(pulses) == attempts
+    # towards gear 2 first, then the other way, then towards gear 2 again
+    assert [pulse[0] > 0.0 for pulse in pulses] == [k % 2 == 0 for k in range(attempts)]
     assert any(o.fault_code is FaultCode.ENGAGE_TIMEOUT for o in history)
 
 
 def test_a_sleeve_that_stops_short_of_any_synchronizer_contact_is_not_a_butt() -> None:
     # a jammed actuator (the sleeve never leaves neutral) is the budget's business
-    core = TcuCore(NEAR_ZERO_RESIDUAL)
+    core = TcuCore()
     toy = ToyPlant()
     run(core, toy, 0.05)
     toy.shift_request = ShiftRequest.GEAR_2
     history = run(core, toy, 0.3)
     assert any(o.phase is P.SPEED_SYNC for o in history)
     toy.stuck = True
-    history += run(core, toy, 1.0)
-    assert core.sequencer.butt_count == 0
+    history += run(core, toy, 1.5)
+    assert core.sequencer.butt_count == 0 and not _pulses(history)
 
 
 def test_the_guard_allows_motor_torque_in_engage_only_under_a_relieved_unengaged_sleeve() -> None:
@@ -95,18 +117,9 @@ def test_the_guard_allows_motor_torque_in_engage_only_under_a_relieved_unengaged
 
     def torque(force_n: float, position_m: float) -> float:
         out = guard.check(
-            P.ENGAGE,
-            position_m,
-            True,
-            49.8,
-            41.0,
-            True,
-            True,
-            force_n,
-            MotorMode.TORQUE,
-            100.0,
-            0.0,
-        )
+            P.ENGAGE, position_m, True, 49.8, 41.0, True, True, force_n,
+            MotorMode.TORQUE, 400.0, 0.0,
+        )  # fmt: skip
         return out.motor_torque_request_nm
 
     assert torque(0.0, 0.002) == pytest.approx(limit)
