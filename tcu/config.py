@@ -283,7 +283,7 @@ class SpeedSyncConfig(_Section):
     hold_s: float = _num(0.01, 0.0, 1.0, "s")
     kp_nm_per_rad_s: float = _num(6.0, 0.0, 1e4, "N·m/(rad/s)")
     ki_nm_per_rad: float = _num(30.0, 0.0, 1e5, "N·m/rad")
-    torque_limit_nm: float = _num(200.0, 0.0, 2000.0, "N·m")
+    torque_limit_nm: float = _num(100.0, 0.0, 2000.0, "N·m")
 
 
 @dataclass(frozen=True, slots=True)

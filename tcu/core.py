@@ -88,7 +88,7 @@ class TcuCore:
         self.seen_entries = -1
         self.seen_pushes = 0
         self.butt_torque_nm = cfg.tooth_butt.torque_nm
-        self.sync_tolerance_rad_s = cfg.speed_sync.tolerance_rad_s
+        self.residual_min_rad_s = cfg.speed_sync.residual_min_rad_s
         self.stall_push_force_n = cfg.tooth_butt.stall_push_force_n
         self.internal_error_count = 0
         self.last_valid = Validity(False, False, False, False)
@@ -244,7 +244,7 @@ class TcuCore:
                     speed_request_rad_s = (inputs.output_shaft_speed_rad_s + target_rad_s) * ratio
                     mode = MotorMode.SPEED
         elif butt_stage == "pulse" and valid.inverter and valid.speed:
-            # give the dog gear the synchronisation residual back against the sleeve: it turns
+            # give the dog gear a synchronisation residual back against the sleeve: it turns
             # the teeth apart (a flat top is crossed in a fraction of a pitch's time); every
             # second attempt the other way (a guide ring at its limiter turns only back)
             ratio = self.ratios.get(seq.target_gear)
@@ -253,11 +253,12 @@ class TcuCore:
                 target_rad_s = -target_rad_s  # that way the teeth did not turn apart
             if ratio is not None and math.isfinite(target_rad_s):
                 dw = inputs.motor_speed_rad_s / ratio - inputs.output_shaft_speed_rad_s
-                error_rad_s = target_rad_s - dw
-                # full pulse torque until the residual is reached, then none
-                reached = abs(error_rad_s) <= self.sync_tolerance_rad_s
+                # full pulse torque until the least residual is reached, then none (never back;
+                # the torque's lag and the 5 ms speed samples carry dw about 2 rad/s further,
+                # which must stay inside the guard's engagement limit)
+                reached = math.copysign(dw, target_rad_s) >= self.residual_min_rad_s
                 self.torque_command_nm = (
-                    0.0 if reached else math.copysign(self.butt_torque_nm, error_rad_s)
+                    0.0 if reached else math.copysign(self.butt_torque_nm, target_rad_s)
                 )
                 mode = MotorMode.TORQUE
         else:

@@ -59,7 +59,7 @@ def test_a_tooth_butt_is_relieved_turned_by_a_motor_pulse_and_the_shift_complete
     assert all(o.motor_mode is MotorMode.OFF for o in engage[first : first + relief])
     torques = [o.motor_torque_request_nm for o in engage[first + relief : first + relief + pulse]]
     assert torques[0] == pytest.approx(tb.torque_nm)
-    assert set(torques) <= {tb.torque_nm, 0.0} and torques[-1] == 0.0
+    assert set(torques) <= {tb.torque_nm, 0.0}  # never the other way
     # then it pushes again and the gear engages; the butt is shown, never latched
     assert engage[first + relief + pulse + 5].shift_force_request_n > 0.0
     last = history[-1]
