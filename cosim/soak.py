@@ -32,7 +32,7 @@ from plant_sim.params import load_params, params_from_dict, params_to_dict
 from plant_sim.runner import run_missing
 from plant_sim.sweep_store import ResultStore, code_fingerprint
 from tcu.config import config_from_mapping
-from tcu.types import FaultCode, ShiftPhase, TcuOutputs
+from tcu.types import FaultCode, Gear, ShiftPhase, TcuOutputs
 
 _ROOT = Path(__file__).resolve().parents[1]
 # the sources whose code decides an episode's result: stored episodes of other code run again
@@ -53,6 +53,7 @@ VEHICLE_SPEED_RANGE_M_S = (4.0, 14.0)
 DRIVER_TORQUE_RANGE_NM = (10.0, 100.0)
 DELAY_RANGE_S = (0.0, 0.8)  # after IN_GEAR, before the next request
 IMMEDIATE_SHARE = 0.3  # of the requests made in the first VCU_Request frame after IN_GEAR
+REQUEST_AGAIN_S = 0.02  # NONE in VCU_Request this long (two frames) before a repeated request
 _FAILING_CODES = frozenset(
     code.name
     for code in FaultCode
@@ -122,6 +123,7 @@ class SoakPlan:
         self._request(FIRST_REQUEST_S + episode.delays_s[0])
 
     def _request(self, at_s: float) -> None:
+        """Request the other gear than the one engaged (after a failed shift too)."""
         at_s = round(at_s, 6)
         self.gear = 1 if self.gear == 2 else 2
         self.events.append(ShiftEvent(at_s, self.gear))
@@ -145,11 +147,13 @@ class SoakPlan:
         if self._end_s is not None or now_s < watch.at_s:
             self._last_code = code
             return
-        if code is FaultCode.TOOTH_BUTT and self._last_code is not FaultCode.TOOTH_BUTT:
-            watch.tooth_butts += 1
+        if code is not self._last_code:
+            # a code that appears during the shift (a latched one stays visible afterwards)
+            if code is FaultCode.TOOTH_BUTT:
+                watch.tooth_butts += 1
+            elif code.name in _FAILING_CODES:
+                watch.codes.add(code.name)
         self._last_code = code
-        if code.name in _FAILING_CODES:
-            watch.codes.add(code.name)
         phase = outputs.phase
         watch.phases.add(phase.name)
         if phase is not ShiftPhase.IN_GEAR:
@@ -157,8 +161,15 @@ class SoakPlan:
         elif watch.left_in_gear:
             watch.in_gear_s = now_s - watch.at_s
             watch.reached_gear = int(outputs.current_gear)
+            delay_s = self.episode.delays_s[min(len(self.watches), len(self.episode.delays_s) - 1)]
+            if outputs.current_gear in (Gear.GEAR_1, Gear.GEAR_2):
+                if int(outputs.current_gear) != self.gear:  # the shift did not happen
+                    # VCU_Request must change to request the same gear again: NONE first
+                    self.events.append(ShiftEvent(round(now_s, 6), 0))
+                    delay_s = max(delay_s, REQUEST_AGAIN_S)
+                self.gear = int(outputs.current_gear)
             if len(self.watches) < len(self.episode.delays_s):
-                self._request(now_s + self.episode.delays_s[len(self.watches)])
+                self._request(now_s + delay_s)
             else:
                 self._end_s = now_s + SETTLE_S
             return

@@ -40,14 +40,20 @@ MUTANTS = (
     Mutant(
         "tooth_butt_never_detected",
         "tcu/sequencer/sequencer.py",
-        "return self.stall_s >= tb.stall_time_s - TIME_EPS_S",
+        "return self.butt_s >= tb.stall_time_s - TIME_EPS_S",
         "return False",
+    ),
+    Mutant(
+        "tooth_butt_weak_push_never_boosted",
+        "tcu/sequencer/sequencer.py",
+        "self.push_boost = self.push_boost or self.stall_s >= tb.stall_time_s - TIME_EPS_S",
+        "self.push_boost = False",
     ),
     Mutant(
         "tooth_butt_pulse_never_given",
         "tcu/core.py",
-        "self.torque_command_nm = math.copysign(self.butt_torque_nm, target_rad_s)",
-        "self.torque_command_nm = 0.0",
+        "0.0 if reached else math.copysign(self.butt_torque_nm, target_rad_s)",
+        "0.0",
     ),
     # ---- output guard (tcu/safety/guard.py)
     Mutant(

@@ -93,3 +93,17 @@ def test_soak_refuses_bad_counts_in_one_line(
     assert main(["soak", *bad]) == 2
     err = capsys.readouterr().err
     assert err.startswith("tcu soak: error:") and len(err.strip().splitlines()) == 1
+
+
+def test_after_a_shift_that_did_not_happen_the_plan_requests_the_other_gear_anew() -> None:
+    episode = draw_episode(4, 3, "spring")
+    plan = SoakPlan(episode)
+    first = plan.events[0]
+    start = Gear(episode.initial_gear)
+    plan.observe(first.at_s, _outputs(ShiftPhase.TORQUE_REDUCTION, start))
+    plan.observe(first.at_s + 1.0, _outputs(ShiftPhase.IN_GEAR, start))  # aborted: old gear
+    # VCU_Request goes to NONE, then asks for the same gear again (an edge the TCU sees)
+    assert plan.events[1].gear == 0 and plan.events[1].at_s == pytest.approx(first.at_s + 1.0)
+    again = plan.events[2]
+    assert again.gear == first.gear and again.at_s >= first.at_s + 1.0 + 0.02 - 1e-9
+    assert plan.request_at(first.at_s + 1.005) == 0

@@ -44,6 +44,8 @@ class ToyPlant:
     tooth_butt_turn_rad: float = 0.0
     synchronised_at_contact: bool = False
     butt_locked: bool = False  # the dog gear cannot turn while the teeth butt (dw held at 0)
+    # Coulomb friction on a sleeve pushed into the dog slots (from 8.5 mm towards either gear)
+    slot_friction_n: float = 0.0
     butt_turned_rad: float = 0.0
     butt_released: bool = False
     driver_demand_nm: float = 80.0
@@ -93,7 +95,15 @@ class ToyPlant:
         locked = self.stuck or (self.engaged and abs(self.motor_torque_nm) > 5.0)
         if locked:
             self.v_m_s = 0.0
+        elif (
+            self.slot_friction_n > 0.0
+            and abs(self.x_m) >= 0.0085
+            and (abs(self.v_m_s) < 1e-4 and abs(force) <= self.slot_friction_n)
+        ):
+            self.v_m_s = 0.0  # sticking in the slots
         else:
+            if self.slot_friction_n > 0.0 and abs(self.x_m) >= 0.0085:
+                force -= math.copysign(self.slot_friction_n, self.v_m_s or force)
             accel = (force - self.sleeve_damping_n_s_m * self.v_m_s) / self.sleeve_mass_kg
             self.v_m_s += accel * dt_s
             self.x_m += self.v_m_s * dt_s

@@ -8,7 +8,7 @@ import itertools
 import pytest
 from tcu_toy_plant import ToyPlant, run
 
-from tcu.config import TcuConfig, ToothButtConfig
+from tcu.config import SequencerConfig, TcuConfig, ToothButtConfig
 from tcu.core import TcuCore
 from tcu.types import FaultCode, Gear, MotorMode, ShiftPhase, ShiftRequest, TcuOutputs
 
@@ -125,3 +125,25 @@ def test_the_guard_allows_motor_torque_in_engage_only_under_a_relieved_unengaged
     assert torque(0.0, 0.002) == pytest.approx(limit)
     assert torque(50.0, 0.002) == 0.0  # pushing into the teeth: no torque
     assert torque(0.0, config.geometry.engaged_threshold_m) == 0.0  # engaged: no torque
+
+
+def test_a_push_stalled_under_a_weak_force_goes_on_firmly() -> None:
+    # the position loop pushes softly near its target; a sleeve held there (friction in the
+    # dog slots) is pushed with at least stall_push_force_n once the push has stalled
+    config = dataclasses.replace(
+        TcuConfig(),
+        # the held reading below jumps there: not a sensor fault in this test
+        sequencer=SequencerConfig(position_step_tolerance_m=0.01),
+    )
+    core = TcuCore(config)
+    toy = ToyPlant()
+    run(core, toy, 0.05)
+    toy.shift_request = ShiftRequest.GEAR_2
+    while core.phase is not P.ENGAGE:
+        toy.step(core.step(toy.inputs(), 0.001), 0.001)
+    held = dataclasses.replace(toy.inputs(), sleeve_position_m=0.0092, sleeve_velocity_m_s=0.0)
+    forces = [core.step(held, 0.001).shift_force_request_n for _ in range(200)]
+    stall = round(config.tooth_butt.stall_time_s / 0.001)
+    assert 0.0 < forces[stall - 5] < config.tooth_butt.force_min_n  # the loop's soft push
+    assert min(forces[stall + 5 :]) >= config.tooth_butt.stall_push_force_n
+    assert core.sequencer.butt_count == 0  # not a butt
