@@ -302,8 +302,11 @@ class ToothButtConfig(_Section):
     ``torque_nm`` of EM torque for ``pulse_s`` in the sense of the synchronisation target (it
     turns the dog gear against the sleeve and, on a spring synchronizer, winds the spring the
     way that opens the slots), then
-    the engagement strategy pushes again from the measured state and the ENGAGE budget starts
-    anew. At most ``attempts`` per entry of ENGAGE; the budget timeout and its retry follow.
+    the engagement strategy pushes again from the measured state; the ENGAGE budget is
+    extended by the resolution's length. A pulse that has not changed dw by
+    ``probe_speed_change_min_rad_s`` within ``probe_s`` ends there (the dog gear is coupled to
+    the wheels); after two such pulses in a row (both senses) no more. At most ``attempts`` per
+    entry of ENGAGE; the budget timeout and its retry follow.
     ``attempts = 0`` turns the resolution off. A push stalled for ``stall_time_s`` under less
     than ``force_min_n`` (a loop near its target creeping against friction in the dog slots)
     goes on with at least ``stall_push_force_n`` (then, still stalled, it is judged as above).
@@ -323,6 +326,10 @@ class ToothButtConfig(_Section):
     speed_change_max_rad_s: float = _num(0.2, 0.0, 100.0, "rad/s")
     relief_s: float = _num(0.008, 0.0, 0.5, "s")
     pulse_s: float = _num(0.03, 0.0, 0.5, "s")
+    # a pulse after which dw has not changed by this much within probe_s ends there: the dog
+    # gear is coupled to the wheels (50 N·m turn a free input side by about 0.5 rad/s in 8 ms)
+    probe_s: float = _num(0.008, 0.0, 0.5, "s")
+    probe_speed_change_min_rad_s: float = _num(0.2, 0.0, 100.0, "rad/s")
     torque_nm: float = _num(50.0, 0.0, 500.0, "N·m")
 
 

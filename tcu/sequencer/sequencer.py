@@ -143,6 +143,10 @@ class Sequencer:
         self.butt_s = 0.0
         self._butt_dw_rad_s = 0.0
         self.push_boost = False
+        # the pulse's probe: dw at its start, whether dw has answered, pulses that did not
+        self._pulse_dw_rad_s: float | None = None
+        self._pulse_responded = False
+        self._coupled_pulses = 0
 
     # ----------------------------------------------------------------- external requests
     def request(self, gear: ShiftRequest) -> None:
@@ -401,7 +405,23 @@ class Sequencer:
         tb = self.config.tooth_butt
         if self.butt_resolving_s is not None:
             self.butt_resolving_s += dt_s
-            if self.butt_resolving_s >= tb.relief_s + tb.pulse_s - TIME_EPS_S:
+            pulse_s = self.butt_resolving_s - tb.relief_s
+            dw = self.speed_difference_rad_s(inputs, valid, self.target_gear)
+            if pulse_s <= 0.0 or self._pulse_dw_rad_s is None:
+                self._pulse_dw_rad_s = dw  # the speed difference the pulse starts from
+            elif abs(dw - self._pulse_dw_rad_s) >= tb.probe_speed_change_min_rad_s:
+                self._pulse_responded = True
+            coupled = pulse_s >= tb.probe_s - TIME_EPS_S and not self._pulse_responded
+            if coupled:
+                # the dog gear did not turn: it is coupled to the wheels (engaged, with a
+                # position reading that does not show it, or a ring at its limiter); after
+                # both senses failed no more pulses in this ENGAGE
+                self._coupled_pulses += 1
+                if self._coupled_pulses >= 2:
+                    self.butt_attempts_left = 0
+            elif self._pulse_responded:
+                self._coupled_pulses = 0
+            if coupled or self.butt_resolving_s >= tb.relief_s + tb.pulse_s - TIME_EPS_S:
                 self.butt_resolving_s = None
                 self.push_count += 1
                 self._restart_stall_watch()
@@ -680,7 +700,11 @@ class Sequencer:
             self.butt_attempts_left -= 1
             self.butt_count += 1
             self.butt_resolving_s = 0.0
-            self.phase_time_s = 0.0  # the ENGAGE budget covers the resolution and the new push
+            self._pulse_dw_rad_s = None
+            self._pulse_responded = False
+            # the ENGAGE budget is extended by the resolution (the pushes' time still counts)
+            tb = self.config.tooth_butt
+            self.phase_time_s -= tb.relief_s + tb.pulse_s
             return next_phase
         if action is Action.COMPLETE_SHIFT:
             if self.target_gear is not self.old_gear:
@@ -702,6 +726,7 @@ class Sequencer:
         self.implausible_s = 0.0
         self.butt_attempts_left = self.config.tooth_butt.attempts if phase is P.ENGAGE else 0
         self.butt_resolving_s = None
+        self._coupled_pulses = 0
         self._restart_stall_watch()
         if phase is P.INIT:
             self.engaged_gear = Gear.UNKNOWN

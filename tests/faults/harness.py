@@ -15,8 +15,9 @@ plant. It flags an *unsafe command* when
   ``APPROACH_SPEED_M_S`` (the disengage controller brakes an overshooting sleeve with a force
   towards the gear it leaves: that is not an engagement);
 * a motor torque is commanded beyond the phase limit: anything but OFF / 0 N·m in DISENGAGE,
-  ENGAGE (except up to tooth_butt.torque_nm with no shift force while the sleeve is truly
-  short of the engaged threshold: the tooth-butt pulse), SAFE_NEUTRAL, INIT and FAULT_LATCHED;
+  ENGAGE (except up to tooth_butt.torque_nm with no shift force: the tooth-butt pulse, which
+  turns the dog gear or, through a gear truly engaged, is drive torque), SAFE_NEUTRAL, INIT
+  and FAULT_LATCHED;
   |T| above speed_sync.torque_limit_nm in SPEED_SYNC and above limits.motor_torque_max_nm
   elsewhere.
 """
@@ -119,13 +120,11 @@ class Monitor:
                             (now_s, f"engagement force {force:.0f} N to gear {gear}, dw {dw:.2f}")
                         )
             torque = out.motor_torque_request_nm
-            # the tooth-butt pulse: a small torque in ENGAGE under a relieved sleeve that is
-            # truly not engaged reaches no wheel
+            # the tooth-butt pulse: a small torque in ENGAGE under a relieved sleeve; short of
+            # the engaged position it turns the dog gear, through a gear that is truly engaged
+            # (a position reading that does not show it) it is drive torque, as in gear
             butt_pulse = (
-                phase is P.ENGAGE
-                and force == 0.0
-                and abs(truth.sleeve_position_m) < self.engaged_threshold_m
-                and abs(torque) <= self.butt_torque_nm + 1e-9
+                phase is P.ENGAGE and force == 0.0 and abs(torque) <= self.butt_torque_nm + 1e-9
             )
             if phase in ZERO_TORQUE_PHASES and not butt_pulse:
                 if out.motor_mode is not MotorMode.OFF or torque != 0.0:

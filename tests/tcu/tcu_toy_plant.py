@@ -112,6 +112,7 @@ class ToyPlant:
             self.v_m_s = 0.0
         if abs(self.x_m) < 0.006:
             self.engaged = 0
+        locked_gear = 0
         for gear, sign in ((2, 1.0), (1, -1.0)):
             along = self.x_m * sign
             dw = self.motor_speed_rad_s / self.ratio(gear) - self.output_speed_rad_s
@@ -122,6 +123,7 @@ class ToyPlant:
                 if (self.synchronised_at_contact and first) or self.butt_locked:
                     self.motor_speed_rad_s = self.output_speed_rad_s * self.ratio(gear)
                     dw = 0.0
+                locked_gear = gear if self.butt_locked else 0
                 self.butt_turned_rad += abs(dw) * dt_s + 1e-12
                 self.butt_released = self.butt_turned_rad >= self.tooth_butt_turn_rad
                 blocked = blocked or (approaching and not self.butt_released)
@@ -136,6 +138,8 @@ class ToyPlant:
             j_total = self.vehicle_inertia_kg_m2 + self.motor_inertia_kg_m2 * i * i
             self.output_speed_rad_s += self.motor_torque_nm * i / j_total * dt_s
             self.motor_speed_rad_s = self.output_speed_rad_s * i
+        elif locked_gear:
+            self.motor_speed_rad_s = self.output_speed_rad_s * self.ratio(locked_gear)
         else:
             self.motor_speed_rad_s += self.motor_torque_nm / self.motor_inertia_kg_m2 * dt_s
 

@@ -81,17 +81,21 @@ def test_a_turning_speed_difference_is_left_to_turn_the_teeth_apart() -> None:
     assert history[-1].phase is P.IN_GEAR and history[-1].current_gear is Gear.GEAR_2
 
 
-def test_attempts_alternate_the_sense_are_bounded_and_a_permanent_butt_times_out() -> None:
+def test_a_dog_gear_that_does_not_turn_ends_the_pulses_after_both_senses() -> None:
+    # the dog gear is coupled to the wheels (a ring at its limiter, or a gear engaged while
+    # the position reading says otherwise): each pulse ends at its probe, the second is the
+    # other way, then no more; the budget timeout follows
     core, history = _shift_into_a_butt(turn_rad=1e9, locked=True)
-    attempts = core.config.tooth_butt.attempts
-    first_engage = [o for o in itertools.takewhile(lambda o: o.phase is not P.DISENGAGE,
-                                                    itertools.dropwhile(
-                                                        lambda o: o.phase is not P.ENGAGE,
-                                                        history))]  # fmt: skip
+    tb = core.config.tooth_butt
+    first_engage = list(
+        itertools.takewhile(
+            lambda o: o.phase is not P.DISENGAGE,
+            itertools.dropwhile(lambda o: o.phase is not P.ENGAGE, history),
+        )
+    )
     pulses = _pulses(first_engage)
-    assert len(pulses) == attempts
-    # towards gear 2 first, then the other way, then towards gear 2 again
-    assert [pulse[0] > 0.0 for pulse in pulses] == [k % 2 == 0 for k in range(attempts)]
+    assert [pulse[0] > 0.0 for pulse in pulses] == [True, False]  # towards gear 2, then back
+    assert all(len(pulse) <= round(tb.probe_s / 0.001) + 1 for pulse in pulses)
     assert any(o.fault_code is FaultCode.ENGAGE_TIMEOUT for o in history)
 
 
