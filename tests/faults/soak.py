@@ -39,6 +39,7 @@ from plant_sim.faults import PlantFault, PlantFaultInjector
 from plant_sim.nodes import ShiftEvent
 from plant_sim.params import load_params
 from plant_sim.service import PlantService
+from tcu.config import TcuConfig
 from tcu.service import TcuService
 from tcu.types import FaultCode, ShiftPhase
 
@@ -163,7 +164,12 @@ def _classify(tcu: TcuService, plant: PlantService, target: int, initial: int) -
     return "undocumented"
 
 
-def run_one(rng: random.Random, index: int, max_s: float = 3.5) -> dict[str, Any]:
+# long enough for the longest documented reaction: three entries of ENGAGE at their budget
+# (first try, retry, abort to the old gear) with the syncs between, then SAFE_NEUTRAL
+RUN_S = SHIFT_AT_S + 3.0 * (TcuConfig().sequencer.engage_budget_s + 0.5) + 0.5
+
+
+def run_one(rng: random.Random, index: int, max_s: float = RUN_S) -> dict[str, Any]:
     upshift = rng.random() < 0.5
     initial, target = (1, 2) if upshift else (2, 1)
     speed = rng.uniform(5.0, 11.0) if upshift else rng.uniform(8.0, 16.0)
