@@ -302,8 +302,8 @@ class ToothButtConfig(_Section):
     ``torque_nm`` of EM torque for ``pulse_s`` in the sense of the synchronisation target (it
     turns the dog gear against the sleeve and, on a spring synchronizer, winds the spring the
     way that opens the slots), then
-    the engagement strategy pushes again from the measured state; the ENGAGE budget is
-    extended by the resolution's length. A pulse that has not changed dw by
+    the engagement strategy pushes again from the measured state and the ENGAGE budget starts
+    anew. A pulse that has not changed dw by
     ``probe_speed_change_min_rad_s`` within ``probe_s`` ends there (the dog gear is coupled to
     the wheels); after two such pulses in a row (both senses) no more. At most ``attempts`` per
     entry of ENGAGE; the budget timeout and its retry follow.

@@ -702,9 +702,9 @@ class Sequencer:
             self.butt_resolving_s = 0.0
             self._pulse_dw_rad_s = None
             self._pulse_responded = False
-            # the ENGAGE budget is extended by the resolution (the pushes' time still counts)
-            tb = self.config.tooth_butt
-            self.phase_time_s -= tb.relief_s + tb.pulse_s
+            # the ENGAGE budget starts anew: it covers the resolution and the new push (a
+            # cone's slow blocking phase before a butt would otherwise use it up)
+            self.phase_time_s = 0.0
             return next_phase
         if action is Action.COMPLETE_SHIFT:
             if self.target_gear is not self.old_gear:

@@ -164,8 +164,8 @@ def _classify(tcu: TcuService, plant: PlantService, target: int, initial: int) -
     return "undocumented"
 
 
-# long enough for the longest documented reaction: three entries of ENGAGE at their budget
-# (first try, retry, abort to the old gear) with the syncs between, then SAFE_NEUTRAL
+# long enough for the documented reactions: three entries of ENGAGE at their budget (first
+# try, retry, abort to the old gear) with the syncs between, then SAFE_NEUTRAL
 RUN_S = SHIFT_AT_S + 3.0 * (TcuConfig().sequencer.engage_budget_s + 0.5) + 0.5
 
 
