@@ -327,8 +327,9 @@ class ToothButtConfig(_Section):
     relief_s: float = _num(0.008, 0.0, 0.5, "s")
     pulse_s: float = _num(0.03, 0.0, 0.5, "s")
     # a pulse after which dw has not changed by this much within probe_s ends there: the dog
-    # gear is coupled to the wheels (50 N·m turn a free input side by about 0.5 rad/s in 8 ms)
-    probe_s: float = _num(0.008, 0.0, 0.5, "s")
+    # gear is coupled to the wheels (50 N·m turn a free input side by 1.5 rad/s or more in
+    # 20 ms, four INV_Status samples)
+    probe_s: float = _num(0.02, 0.0, 0.5, "s")
     probe_speed_change_min_rad_s: float = _num(0.2, 0.0, 100.0, "rad/s")
     torque_nm: float = _num(50.0, 0.0, 500.0, "N·m")
 
