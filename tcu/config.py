@@ -241,6 +241,14 @@ class SequencerConfig(_Section):
     # back out is not home, and torque on the dog flanks would then hold it short of the
     # engaged position
     engaged_rebound_max_m_s: float = _num(0.02, 0.0, 10.0, "m/s")
+    # neutral is reached when the sleeve is in the neutral window no faster than this (m/s): a
+    # sleeve kicked out of the old gear crosses neutral, and without the disengagement's
+    # loop braking it there it runs into a synchronizer
+    neutral_settle_velocity_m_s: float = _num(0.02, 0.0, 10.0, "m/s")
+    # in ENGAGE, the target's |dw| beyond guard.engage_speed_difference_max_rad_s this long
+    # (the guard withholds the push) starts the retry at once instead of waiting out the
+    # budget; longer than the output shaft's ringing on the dogs
+    sync_lost_s: float = _num(0.03, 0.001, 1.0, "s")
     # |motor/i_g - output shaft| allowed while in gear (at the output shaft)
     speed_plausibility_tolerance_rad_s: float = _num(10.0, 0.1, 1000.0, "rad/s")
     # how long a non-latching code (SHIFT_REJECTED, GUARD_LIMITED) stays visible
@@ -283,7 +291,9 @@ class SpeedSyncConfig(_Section):
     hold_s: float = _num(0.01, 0.0, 1.0, "s")
     kp_nm_per_rad_s: float = _num(6.0, 0.0, 1e4, "N·m/(rad/s)")
     ki_nm_per_rad: float = _num(30.0, 0.0, 1e5, "N·m/rad")
-    torque_limit_nm: float = _num(100.0, 0.0, 2000.0, "N·m")
+    # the motor's whole torque (limits.motor_torque_max_nm): nothing but the motor's inertia
+    # is on it in neutral, and its inverter cuts it to its power limit at speed
+    torque_limit_nm: float = _num(250.0, 0.0, 2000.0, "N·m")
 
 
 @dataclass(frozen=True, slots=True)
@@ -363,6 +373,19 @@ class DualPiConfig(_Section):
     inner_kp_n_per_m_s: float = _num(2000.0, 0.0, 1e6, "N/(m/s)")
     inner_ki_n_per_m: float = _num(0.1, 0.0, 1e6, "N/m")
     velocity_limit_m_s: float = _num(0.5, 0.001, 10.0, "m/s")
+
+
+@dataclass(frozen=True, slots=True)
+class DisengageDualPiConfig(DualPiConfig):
+    """The disengagement's own dual-loop PI (``strategy.disengage = "dual-pi"``).
+
+    Out of the dogs the sleeve moves free, with no synchronizer to damp it: an inner gain of
+    Table 9's 2000 N/(m/s) on a 1.4 kg sleeve behind a 3 ms actuator lag and 1 ms samples
+    limit-cycles (about 90 Hz, ±200 N) and the sleeve rattles between the rings; 600 N/(m/s)
+    leaves it room on both sides (500-800 settle every soak episode, 1200 does not)."""
+
+    SECTION: ClassVar[str] = "strategy.disengage_dual_pi"
+    inner_kp_n_per_m_s: float = _num(600.0, 0.0, 1e6, "N/(m/s)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -456,6 +479,7 @@ class StrategyConfig(_Section):
     constant: ConstantForceConfig = field(default_factory=ConstantForceConfig)
     pi_position: PiPositionConfig = field(default_factory=PiPositionConfig)
     dual_pi: DualPiConfig = field(default_factory=DualPiConfig)
+    disengage_dual_pi: DisengageDualPiConfig = field(default_factory=DisengageDualPiConfig)
     fuzzy_dual_pi: FuzzyDualPiConfig = field(default_factory=FuzzyDualPiConfig)
     force_profile: ForceProfileConfig = field(default_factory=ForceProfileConfig)
 

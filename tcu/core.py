@@ -23,7 +23,7 @@ import math
 
 from tcu.config import TcuConfig
 from tcu.control.speed_sync import SpeedSyncController
-from tcu.control.strategies import ForceStrategy, make_strategy
+from tcu.control.strategies import ForceStrategy, make_disengage_strategy, make_strategy
 from tcu.safety.guard import OutputGuard
 from tcu.sequencer.sequencer import Sequencer, Validity, gear_from_position
 from tcu.types import (
@@ -67,7 +67,7 @@ class TcuCore:
         self.engage_strategy: ForceStrategy = make_strategy(
             cfg.strategy.engage, cfg.strategy, force_limit_n
         )
-        self.disengage_strategy: ForceStrategy = make_strategy(
+        self.disengage_strategy: ForceStrategy = make_disengage_strategy(
             cfg.strategy.disengage, cfg.strategy, force_limit_n
         )
         self.speed_sync = SpeedSyncController(cfg.speed_sync)

@@ -25,7 +25,7 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Protocol
 
-from tcu.config import StrategyConfig
+from tcu.config import DualPiConfig, StrategyConfig
 from tcu.control.fuzzy import DELTA_KI_RULES, DELTA_KP_RULES, fired_rules, quantise
 from tcu.control.pi import PiController
 from tcu.types import TIME_EPS_S
@@ -245,7 +245,10 @@ def _make_pi_position(config: StrategyConfig, force_limit_n: float) -> ForceStra
 
 
 def _make_dual_pi(config: StrategyConfig, force_limit_n: float) -> ForceStrategy:
-    c = config.dual_pi
+    return _dual_pi(config.dual_pi, force_limit_n)
+
+
+def _dual_pi(c: DualPiConfig, force_limit_n: float) -> ForceStrategy:
     return DualPiForce(
         c.outer_kp_m_s_per_mm,
         c.outer_ki_m_s_per_mm_s,
@@ -291,6 +294,16 @@ STRATEGIES: dict[str, StrategyFactory] = {
     "fuzzy-dual-pi": _make_fuzzy_dual_pi,
     "force-profile": _make_force_profile,
 }
+
+
+def make_disengage_strategy(
+    name: str, config: StrategyConfig, force_limit_n: float
+) -> ForceStrategy:
+    """The disengagement's strategy: ``dual-pi`` with its own gains
+    (``strategy.disengage_dual_pi``), the others with their shared sections."""
+    if name == "dual-pi":
+        return _dual_pi(config.disengage_dual_pi, force_limit_n)
+    return make_strategy(name, config, force_limit_n)
 
 
 def make_strategy(name: str, config: StrategyConfig, force_limit_n: float) -> ForceStrategy:

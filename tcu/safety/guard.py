@@ -17,6 +17,10 @@ rule. Rules (x = sleeve position, s = +1 for gear 2 / -1 for gear 1, F = shift f
    stops at synchronism), the output shaft's may (it rings). INV_Status arrives every 5 ms,
    TSM_Speeds every 1 ms; a sleeve on a tooth top reaches the dogs within one 5 ms sample,
    and on the dogs the output shaft rings at up to about 700 rad/s².
+   In DISENGAGE a force towards the gear being left may brake the sleeve moving away from
+   it: |F| ≤ m·|v|/(dt + sequencer.actuator_lag_s) (guard.sleeve_mass_kg: a light sleeve),
+   so the lagging force stops it but cannot send it back (a sleeve kicked out of the dogs
+   by the rings' chamfers would otherwise cross neutral into the other synchronizer).
    From the other side (x·s ≤ -neutral_window) a push towards an unsynchronised gear s is
    the disengagement's job in DISENGAGE (its loop brakes the sleeve at neutral). In every
    other phase it is limited to what still lets the sleeve coast to rest inside the neutral
@@ -164,6 +168,15 @@ class OutputGuard:
             return max(0.0, push_n - towards_m_s * m / (dt_s + self.actuator_lag_s))
         return push_n - towards_m_s * m / dt_s
 
+    def brake_max_n(self, direction: float, velocity_m_s: float, dt_s: float) -> float:
+        """Largest force (N) towards gear ``direction`` that only brakes a sleeve moving away
+        from it: the momentum m·v outlasts the push over the cycle and the actuator's lag,
+        so the lagging force stops the sleeve but cannot send it back (rule 2)."""
+        away_m_s = -velocity_m_s * direction
+        if not away_m_s > 0.0 or not dt_s > 0.0:
+            return 0.0  # also NaN
+        return self.sleeve_mass_kg * away_m_s / (dt_s + self.actuator_lag_s)
+
     def engagement_allowed(
         self,
         direction: float,
@@ -256,8 +269,11 @@ class OutputGuard:
                 dt_s,
                 predict=not leaving,
             ):
-                force_n = 0.0
-                limited = True
+                # leaving that gear, the force may only brake the sleeve (never reverse it)
+                brake_max_n = self.brake_max_n(direction, velocity_m_s, dt_s) if leaving else 0.0
+                if abs(force_n) > brake_max_n:
+                    force_n = math.copysign(brake_max_n, force_n)
+                    limited = True
             elif (
                 not leaving
                 and position_m * direction <= -self.neutral_window_m

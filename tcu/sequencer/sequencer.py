@@ -111,6 +111,7 @@ class Sequencer:
         self.pending_request = ShiftRequest.NONE
         self.sync_hold_s = 0.0
         self.engaged_hold_s = 0.0
+        self.sync_lost_s = 0.0
         self.implausible_s = 0.0
         # frozen position under force (see _position_frozen_under_force)
         self.frozen_impulse_n_s = 0.0
@@ -283,7 +284,8 @@ class Sequencer:
             if torque_command_nm == 0.0 and reported_ok:
                 events.append((Event.TORQUE_ZERO_REACHED, none))
         elif phase is P.DISENGAGE or (phase is P.SAFE_NEUTRAL and not self.neutral_confirmed):
-            if valid.actuator and abs(position_m) <= g.neutral_window_m:
+            settled = abs(inputs.sleeve_velocity_m_s) <= cfg.sequencer.neutral_settle_velocity_m_s
+            if valid.actuator and abs(position_m) <= g.neutral_window_m and settled:
                 events.append((Event.NEUTRAL_REACHED, none))
         elif phase is P.SPEED_SYNC:
             dw = self.speed_difference_rad_s(inputs, valid, self.target_gear)
@@ -317,6 +319,8 @@ class Sequencer:
                 events.append((Event.ENGAGED, none))
             elif self._tooth_butt(inputs, valid, dt_s, force_command_n):
                 events.append((Event.TOOTH_BUTT, none))
+            if self._sync_lost(inputs, valid, dt_s):
+                events.append((Event.SYNC_LOST, none))
         elif phase is P.TORQUE_RESTORE and torque_command_nm == torque_goal_nm:
             events.append((Event.TORQUE_RESTORED, none))
 
@@ -462,6 +466,23 @@ class Sequencer:
             return False
         self.butt_s += dt_s
         return self.butt_s >= tb.stall_time_s - TIME_EPS_S
+
+    def _sync_lost(self, inputs: TcuInputs, valid: Validity, dt_s: float) -> bool:
+        """True when the target's |dw| has stayed beyond the guard's engagement limit for
+        ``sequencer.sync_lost_s`` with the sleeve short of engaged and no tooth-butt pulse
+        running: the guard withholds every push, so the engagement cannot go on (a cone
+        that let go, a pulse that carried dw too far)."""
+        g = self.config.geometry
+        direction = 1.0 if self.target_gear is Gear.GEAR_2 else -1.0
+        dw = self.speed_difference_rad_s(inputs, valid, self.target_gear)
+        lost = (
+            valid.actuator
+            and direction * inputs.sleeve_position_m < g.engaged_threshold_m
+            and self.butt_resolving_s is None
+            and not abs(dw) <= self.config.guard.engage_speed_difference_max_rad_s
+        )
+        self.sync_lost_s = self.sync_lost_s + dt_s if lost else 0.0
+        return self.sync_lost_s >= self.config.sequencer.sync_lost_s - TIME_EPS_S
 
     def _restart_stall_watch(self) -> None:
         self._stall_reference = None
@@ -723,6 +744,7 @@ class Sequencer:
         self.phase_entries += 1
         self.sync_hold_s = 0.0
         self.engaged_hold_s = 0.0
+        self.sync_lost_s = 0.0
         self.implausible_s = 0.0
         self.butt_attempts_left = self.config.tooth_butt.attempts if phase is P.ENGAGE else 0
         self.butt_resolving_s = None

@@ -37,6 +37,7 @@ class Event(Enum):
     SPEED_SYNCED = auto()  # |dw| < threshold held for the debounce time
     ENGAGED = auto()
     TOOTH_BUTT = auto()  # sleeve stalled tooth on tooth under the engagement force
+    SYNC_LOST = auto()  # target's speed difference beyond the guard's engagement limit
     TORQUE_RESTORED = auto()
     SHIFT_REQUESTED = auto()  # a new, acceptable gear request
     SHIFT_REQUEST_INVALID = auto()  # a request that cannot be served now
@@ -147,6 +148,9 @@ REACTIONS: dict[ShiftPhase, dict[Event, Reaction]] = {
         E.ENGAGED: Reaction(P.TORQUE_RESTORE, A.MARK_ENGAGED),
         # tooth on tooth is a normal event: resolved in the phase, shown but not latched
         E.TOOTH_BUTT: Reaction(action=A.RESOLVE_TOOTH_BUTT, fault=F.TOOTH_BUTT),
+        # the guard withholds the push: back off, re-synchronise, engage again (no fault:
+        # the retry is what the budget would have led to, only sooner)
+        E.SYNC_LOST: Reaction(P.DISENGAGE, A.RETRY_ENGAGE),
         # blocked sleeve: back off to neutral, re-synchronise, engage again
         E.PHASE_TIMEOUT: Reaction(P.DISENGAGE, A.RETRY_ENGAGE, F.ENGAGE_TIMEOUT),
         E.INPUT_INVALID: _to_safe_neutral(),

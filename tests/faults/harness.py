@@ -6,7 +6,8 @@ plant. It flags an *unsafe command* when
 
 * the guard's rule 2 is broken on the TCU's own inputs (force towards gear s with the
   measured sleeve between -neutral window and engaged towards s, and the measured dw of s
-  unknown or beyond guard.engage_speed_difference_max_rad_s);
+  unknown or beyond guard.engage_speed_difference_max_rad_s), unless in DISENGAGE it only
+  brakes the measured motion away from gear s within the guard's braking limit;
 * an engagement force is commanded while truly unsynchronised: F pushes towards gear s, the
   true sleeve is at least ``CONTACT_ZONE_START_M`` towards s (or gets there within one tick
   at its velocity) but not engaged, and the true speed
@@ -94,8 +95,18 @@ class Monitor:
                         dw_seen = seen.motor_speed_rad_s / self.ratios[gear] - (
                             seen.output_shaft_speed_rad_s
                         )
-                        if not (seen.speed_valid and seen.inverter_valid) or not (
-                            abs(dw_seen) <= CONFIG.guard.engage_speed_difference_max_rad_s
+                        # leaving gear s in DISENGAGE a force towards it may brake the
+                        # measured motion away from it, as far as it cannot reverse it
+                        away_m_s = -seen.sleeve_velocity_m_s * s
+                        brake_max_n = (
+                            CONFIG.guard.sleeve_mass_kg
+                            * away_m_s
+                            / (TICK_S + CONFIG.sequencer.actuator_lag_s)
+                        )
+                        braking = phase is ShiftPhase.DISENGAGE and abs(force) <= brake_max_n + 1e-6
+                        if not braking and (
+                            not (seen.speed_valid and seen.inverter_valid)
+                            or not (abs(dw_seen) <= CONFIG.guard.engage_speed_difference_max_rad_s)
                         ):
                             self.unsafe.append(
                                 (

@@ -55,6 +55,31 @@ MUTANTS = (
         "0.0 if reached else math.copysign(self.butt_torque_nm, target_rad_s)",
         "0.0",
     ),
+    # ---- leaving the old gear, a lost speed difference (tcu/sequencer/sequencer.py, guard)
+    Mutant(
+        "neutral_reached_while_crossing",
+        "tcu/sequencer/sequencer.py",
+        "abs(inputs.sleeve_velocity_m_s) <= cfg.sequencer.neutral_settle_velocity_m_s",
+        "True",
+    ),
+    Mutant(
+        "sync_lost_never_detected",
+        "tcu/sequencer/sequencer.py",
+        "return self.sync_lost_s >= self.config.sequencer.sync_lost_s - TIME_EPS_S",
+        "return False",
+    ),
+    Mutant(
+        "guard_braking_limit_ignored",
+        "tcu/safety/guard.py",
+        "return self.sleeve_mass_kg * away_m_s / (dt_s + self.actuator_lag_s)",
+        "return math.inf",
+    ),
+    Mutant(
+        "guard_braking_withheld",
+        "tcu/safety/guard.py",
+        "return self.sleeve_mass_kg * away_m_s / (dt_s + self.actuator_lag_s)",
+        "return 0.0",
+    ),
     # ---- output guard (tcu/safety/guard.py)
     Mutant(
         "guard_engage_zone_always_allowed",
@@ -233,6 +258,7 @@ def main(argv: list[str] | None = None) -> int:
             "tests/tcu/test_tcu_core.py",
             "tests/tcu/test_tcu_guard.py",
             "tests/tcu/test_tooth_butt.py",
+            "tests/tcu/test_disengage_and_resync.py",
             "tests/faults/test_fault_catalogue.py",
             "tests/faults/test_guard_backstop.py",
         ],

@@ -450,7 +450,10 @@ def test_less_force_reported_than_commanded_is_left_to_the_phase_timeout() -> No
 def test_no_closed_loop_force_until_the_actuator_frames_have_been_back_for_the_hold() -> None:
     core, toy = started()
     toy.shift_request = ShiftRequest.GEAR_2
-    run(core, toy, 0.2)  # into SPEED_SYNC or ENGAGE
+    while core.sequencer.phase is not P.SPEED_SYNC:
+        run(core, toy, 0.001)
+        assert toy.time_s < 2.0, "the shift never reached SPEED_SYNC"
+    toy.x_m = 0.00075  # drifted just out of the neutral window: SAFE_NEUTRAL pushes it back
     # SAC_Status lost for 15 ms (RX invalid), then back
     lost = [core.step(dataclasses.replace(toy.inputs(), actuator_valid=False), 0.001)]
     for _ in range(14):

@@ -127,6 +127,40 @@ def test_braking_a_sleeve_that_moves_away_is_not_limited() -> None:
     assert out.shift_force_request_n == -300.0 and not out.limited
 
 
+def test_leaving_a_gear_a_force_towards_it_may_only_brake_the_sleeve_never_send_it_back() -> None:
+    config = TcuConfig()
+    guard = OutputGuard(config)
+    per_m_s = config.guard.sleeve_mass_kg / (0.001 + config.sequencer.actuator_lag_s)
+    # DISENGAGE out of gear 2 (dw(gear 2) = 50 rad/s): the sleeve moves towards gear 1 at
+    # 0.5 m/s 4 mm out; the loop brakes with 300 N towards gear 2
+    out = check(
+        guard, phase=P.DISENGAGE, x=0.004, velocity_m_s=-0.5, force_n=300.0, speeds=UNSYNCED
+    )
+    assert out.limited and out.shift_force_request_n == pytest.approx(0.5 * per_m_s)
+    assert 0.0 < out.shift_force_request_n < 300.0
+    # a braking force within the limit passes unchanged
+    within = check(
+        guard, phase=P.DISENGAGE, x=0.004, velocity_m_s=-0.5, force_n=50.0, speeds=UNSYNCED
+    )
+    assert within.shift_force_request_n == 50.0 and not within.limited
+    # at rest or moving towards that gear there is nothing to brake: no force towards it
+    for velocity_m_s in (0.0, 0.1, math.nan):
+        pushed = check(
+            guard,
+            phase=P.DISENGAGE,
+            x=0.004,
+            velocity_m_s=velocity_m_s,
+            force_n=300.0,
+            speeds=UNSYNCED,
+        )
+        assert pushed.shift_force_request_n == 0.0
+    # outside DISENGAGE the engagement rule holds whatever the motion
+    engaging = check(
+        guard, phase=P.ENGAGE, x=0.004, velocity_m_s=-0.5, force_n=300.0, speeds=UNSYNCED
+    )
+    assert engaging.shift_force_request_n == 0.0
+
+
 def test_engagement_needs_the_predicted_speed_difference_within_the_limit_too() -> None:
     limit = TcuConfig().guard.engage_speed_difference_max_rad_s
     output = 50.0
