@@ -294,6 +294,9 @@ class SpeedSyncConfig(_Section):
     # the motor's whole torque (limits.motor_torque_max_nm): nothing but the motor's inertia
     # is on it in neutral, and its inverter cuts it to its power limit at speed
     torque_limit_nm: float = _num(250.0, 0.0, 2000.0, "N·m")
+    # the integral is held while the reported torque falls short of the request by more than
+    # this (N·m): the inverter is at its own (power) limit
+    torque_shortfall_nm: float = _num(10.0, 0.0, 2000.0, "N·m")
 
 
 @dataclass(frozen=True, slots=True)

@@ -237,7 +237,9 @@ class TcuCore:
             if ratio is not None and math.isfinite(target_rad_s):
                 if self.speed_sync_torque_mode:
                     dw = inputs.motor_speed_rad_s / ratio - inputs.output_shaft_speed_rad_s
-                    self.torque_command_nm = self.speed_sync.update(dw - target_rad_s, dt_s)
+                    self.torque_command_nm = self.speed_sync.update(
+                        dw - target_rad_s, dt_s, inputs.motor_torque_nm
+                    )
                     mode = MotorMode.TORQUE
                 else:
                     self.torque_command_nm = 0.0

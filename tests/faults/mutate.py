@@ -80,6 +80,12 @@ MUTANTS = (
         "return self.sleeve_mass_kg * away_m_s / (dt_s + self.actuator_lag_s)",
         "return 0.0",
     ),
+    Mutant(
+        "speed_sync_integral_never_held",
+        "tcu/control/speed_sync.py",
+        "held = self.pi.integral if short_nm > self.shortfall_nm else None",
+        "held = None",
+    ),
     # ---- output guard (tcu/safety/guard.py)
     Mutant(
         "guard_engage_zone_always_allowed",
@@ -259,6 +265,7 @@ def main(argv: list[str] | None = None) -> int:
             "tests/tcu/test_tcu_guard.py",
             "tests/tcu/test_tooth_butt.py",
             "tests/tcu/test_disengage_and_resync.py",
+            "tests/tcu/test_tcu_strategies.py",
             "tests/faults/test_fault_catalogue.py",
             "tests/faults/test_guard_backstop.py",
         ],

@@ -166,3 +166,20 @@ def test_speed_sync_torque_opposes_the_speed_difference() -> None:
     assert controller.update(50.0, 0.001) == -SpeedSyncConfig().torque_limit_nm
     controller.reset()
     assert controller.update(-1.0, 0.001) == pytest.approx(6.0 + 30.0 * 0.001)
+
+
+def test_speed_sync_holds_its_integral_while_the_inverter_delivers_less_than_requested() -> None:
+    config = SpeedSyncConfig()
+    limited = SpeedSyncController(config)
+    delivering = SpeedSyncController(config)
+    # dw 20 rad/s above the target: kp alone asks for -120 N·m
+    for _ in range(100):
+        # at its power limit the inverter gives only -60 N·m of what is requested
+        limited.update(20.0, 0.001, reported_torque_nm=-60.0)
+        delivering.update(20.0, 0.001, reported_torque_nm=delivering.request_nm)
+    assert limited.pi.integral == 0.0
+    assert delivering.pi.integral == pytest.approx(20.0 * 0.1)
+    # unknown reported torque (NaN) holds nothing
+    unknown = SpeedSyncController(config)
+    unknown.update(20.0, 0.001)
+    assert unknown.pi.integral == pytest.approx(20.0 * 0.001)
