@@ -196,9 +196,10 @@ class SequencerConfig(_Section):
     # in DISENGAGE and SAFE_NEUTRAL a sleeve pushed with at least frozen_position_force_min_n
     # of reported force moves: fresh position readings that stay within the tolerance while
     # the reported force adds up to the impulse are a frozen sensor (not debounced further).
-    # Short of the end stop the sleeve is free (60 N move it 20 um in 1 ms); breaking away
-    # from the end stop is slow: nominal pushes there move it 3 um after 0.6 N*s (measured)
-    frozen_position_force_min_n: float = _num(60.0, 1.0, 10000.0, "N")
+    # Short of the end stop the sleeve is free (30 N, less the 15 N detent, move it 5 um in
+    # 1 ms; the disengagement's loop holds about 45 N on a reading frozen 1 mm out); breaking
+    # away from the end stop is slow: nominal pushes there move it 3 um after 0.6 N*s (measured)
+    frozen_position_force_min_n: float = _num(30.0, 1.0, 10000.0, "N")
     frozen_position_tolerance_m: float = _num(3e-6, 0.0, 0.001, "m")
     # ... with the reported velocity within this too, in two fresh frames at least (a sleeve
     # turning round under a braking force stands still for one frame at most)
@@ -245,6 +246,8 @@ class SequencerConfig(_Section):
     # sleeve kicked out of the old gear crosses neutral, and without the disengagement's
     # loop braking it there it runs into a synchronizer
     neutral_settle_velocity_m_s: float = _num(0.02, 0.0, 10.0, "m/s")
+    # ... for this long (s): at the instant the braking turns the sleeve round it is at rest
+    neutral_hold_s: float = _num(0.005, 0.0, 0.1, "s")
     # in ENGAGE, the target's |dw| beyond guard.engage_speed_difference_max_rad_s this long
     # (the guard withholds the push) starts the retry at once instead of waiting out the
     # budget; longer than the output shaft's ringing on the dogs

@@ -111,6 +111,7 @@ class Sequencer:
         self.pending_request = ShiftRequest.NONE
         self.sync_hold_s = 0.0
         self.engaged_hold_s = 0.0
+        self.neutral_hold_s = 0.0
         self.sync_lost_s = 0.0
         self.implausible_s = 0.0
         # frozen position under force (see _position_frozen_under_force)
@@ -284,8 +285,15 @@ class Sequencer:
             if torque_command_nm == 0.0 and reported_ok:
                 events.append((Event.TORQUE_ZERO_REACHED, none))
         elif phase is P.DISENGAGE or (phase is P.SAFE_NEUTRAL and not self.neutral_confirmed):
-            settled = abs(inputs.sleeve_velocity_m_s) <= cfg.sequencer.neutral_settle_velocity_m_s
-            if valid.actuator and abs(position_m) <= g.neutral_window_m and settled:
+            settled = (
+                valid.actuator
+                and abs(position_m) <= g.neutral_window_m
+                and abs(inputs.sleeve_velocity_m_s) <= cfg.sequencer.neutral_settle_velocity_m_s
+            )
+            # held a while: a sleeve the braking turns round inside the window is at rest
+            # only for the instant of its reversal
+            self.neutral_hold_s = self.neutral_hold_s + dt_s if settled else 0.0
+            if settled and self.neutral_hold_s >= cfg.sequencer.neutral_hold_s - TIME_EPS_S:
                 events.append((Event.NEUTRAL_REACHED, none))
         elif phase is P.SPEED_SYNC:
             dw = self.speed_difference_rad_s(inputs, valid, self.target_gear)
@@ -707,6 +715,10 @@ class Sequencer:
             if self.retries_left > 0:
                 self.retries_left -= 1
                 return next_phase
+            if reaction.fault is None and not reaction.fault_from_event:
+                # a retry without a code of its own (SYNC_LOST): giving up the target gear
+                # is not silent
+                self._latch(FaultCode.ENGAGE_TIMEOUT)
             action = Action.ABORT_TO_OLD_GEAR
         if action is Action.ABORT_TO_OLD_GEAR:
             if not self.aborting and self.old_gear in (Gear.GEAR_1, Gear.GEAR_2):
@@ -744,6 +756,7 @@ class Sequencer:
         self.phase_entries += 1
         self.sync_hold_s = 0.0
         self.engaged_hold_s = 0.0
+        self.neutral_hold_s = 0.0
         self.sync_lost_s = 0.0
         self.implausible_s = 0.0
         self.butt_attempts_left = self.config.tooth_butt.attempts if phase is P.ENGAGE else 0

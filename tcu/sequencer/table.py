@@ -7,7 +7,9 @@ uniform fallback, applied by the sequencer and documented here so the table stay
 source of truth:
 
 * ``RETRY_ENGAGE``: if engagement retries are left, use one and go to ``next_phase`` with the
-  same target; otherwise behave as ``ABORT_TO_OLD_GEAR`` (with the same ``next_phase``).
+  same target; otherwise behave as ``ABORT_TO_OLD_GEAR`` (with the same ``next_phase``), and a
+  reaction without a fault code of its own then latches ENGAGE_TIMEOUT (the target gear was
+  given up).
 * ``ABORT_TO_OLD_GEAR``: if this shift has not already been aborted and it started from a
   gear, make the old gear the target and go to ``next_phase``; otherwise go to SAFE_NEUTRAL
   (zero torque, sleeve to neutral).

@@ -59,8 +59,8 @@ MUTANTS = (
     Mutant(
         "neutral_reached_while_crossing",
         "tcu/sequencer/sequencer.py",
-        "abs(inputs.sleeve_velocity_m_s) <= cfg.sequencer.neutral_settle_velocity_m_s",
-        "True",
+        "and abs(inputs.sleeve_velocity_m_s) <= cfg.sequencer.neutral_settle_velocity_m_s",
+        "and True",
     ),
     Mutant(
         "sync_lost_never_detected",

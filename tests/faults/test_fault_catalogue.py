@@ -42,8 +42,9 @@ RECOVERY = CosimScenario(
 
 
 def _tolerated(run: FaultRun) -> None:
-    """No latched code, no safe reaction: the shift goes on as without the fault."""
-    assert not (run.monitor.codes_seen() - {F.NONE, F.GUARD_LIMITED})
+    """No latched code, no safe reaction: the shift goes on as without the fault (a tooth
+    butt, resolved and shown without latching, is part of a normal engagement)."""
+    assert not (run.monitor.codes_seen() - {F.NONE, F.GUARD_LIMITED, F.TOOTH_BUTT})
     assert P.SAFE_NEUTRAL not in run.tcu_phases
     assert run.final_phase is P.IN_GEAR
 

@@ -46,7 +46,22 @@ def test_a_sleeve_crossing_neutral_fast_is_not_neutral_until_it_has_settled() ->
     settled = dataclasses.replace(
         toy.inputs(), sleeve_position_m=0.0, sleeve_velocity_m_s=0.5 * settle_m_s
     )
-    assert core.step(settled, 0.001).phase is P.SPEED_SYNC
+    hold_ticks = round(core.config.sequencer.neutral_hold_s / 0.001)
+    phases = [core.step(settled, 0.001).phase for _ in range(hold_ticks)]
+    assert phases[-1] is P.SPEED_SYNC
+
+
+def test_a_sleeve_turned_round_inside_the_window_is_not_neutral_at_its_reversal() -> None:
+    core, toy = _upshift_until(P.DISENGAGE)
+    hold_ticks = round(core.config.sequencer.neutral_hold_s / 0.001)
+    # braked inside the window: at rest for one tick, then moving back out at 0.1 m/s
+    at_rest = dataclasses.replace(toy.inputs(), sleeve_position_m=-0.0004, sleeve_velocity_m_s=0.0)
+    assert core.step(at_rest, 0.001).phase is P.DISENGAGE
+    back = dataclasses.replace(at_rest, sleeve_velocity_m_s=-0.1)
+    assert core.step(back, 0.001).phase is P.DISENGAGE
+    # at rest for the hold: neutral
+    phases = [core.step(at_rest, 0.001).phase for _ in range(hold_ticks)]
+    assert phases[:-1] == [P.DISENGAGE] * (hold_ticks - 1) and phases[-1] is P.SPEED_SYNC
 
 
 def _engaging_at(core: TcuCore, toy: ToyPlant, limits: float) -> TcuInputs:
@@ -78,6 +93,17 @@ def test_a_lost_speed_difference_in_engage_retries_at_once_without_a_fault() -> 
     assert out.fault_code in (FaultCode.NONE, FaultCode.GUARD_LIMITED)
     assert core.sequencer.retries_left == retries - 1
     assert core.sequencer.target_gear is Gear.GEAR_2
+
+
+def test_a_lost_speed_difference_without_a_retry_left_gives_up_the_gear_with_a_code() -> None:
+    core, toy = _upshift_until(P.ENGAGE)
+    core.sequencer.retries_left = 0
+    lost = _engaging_at(core, toy, 3.0)
+    for _ in range(round(core.config.sequencer.sync_lost_s / 0.001)):
+        out = core.step(lost, 0.001)
+    assert out.phase is P.DISENGAGE
+    assert core.sequencer.target_gear is Gear.GEAR_1  # back to the old gear
+    assert core.sequencer.latched_fault is FaultCode.ENGAGE_TIMEOUT
 
 
 def test_a_speed_difference_back_within_the_limit_keeps_the_engagement_going() -> None:

@@ -72,7 +72,16 @@ class InvariantChecker:
             assert inputs.actuator_valid and _finite(inputs.sleeve_position_m)
             direction = 1.0 if force > 0.0 else -1.0
             along = inputs.sleeve_position_m * direction
-            if -G.neutral_window_m < along < G.engaged_threshold_m:
+            # leaving that gear in DISENGAGE, a force towards it may brake the measured
+            # motion away from it, as far as that cannot reverse it (guard rule 2)
+            away_m_s = -inputs.sleeve_velocity_m_s * direction
+            brake_max_n = (
+                CONFIG.guard.sleeve_mass_kg
+                * away_m_s
+                / (self.dt_s + CONFIG.sequencer.actuator_lag_s)
+            )
+            braking = out.phase is ShiftPhase.DISENGAGE and abs(force) <= brake_max_n + 1e-6
+            if -G.neutral_window_m < along < G.engaged_threshold_m and not braking:
                 assert inputs.speed_valid and inputs.inverter_valid
                 ratio = G.gear2_ratio if direction > 0 else G.gear1_ratio
                 dw = inputs.motor_speed_rad_s / ratio - inputs.output_shaft_speed_rad_s
