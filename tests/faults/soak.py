@@ -12,7 +12,12 @@ outcome: completed, a documented reaction (old gear with a latched code, SAFE_NE
 FAULT_LATCHED) or undocumented (still shifting at ``max_s``, or in gear with no fault code
 but not in the requested gear).
 
-Run: ``.venv/bin/python tests/faults/soak.py --shifts 2000 --seed 1`` (prints a JSON summary).
+Every shift draws from its own random stream (``shift_rng(seed, index)``), so any shift of a
+soak replays alone: ``--only INDEX`` with the soak's ``--seed``; ``--workers N`` runs shifts in
+N processes with the same results as one.
+
+Run: ``.venv/bin/python tests/faults/soak.py --shifts 2000 --seed 1 --workers 2`` (prints a JSON
+summary).
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import multiprocessing
 import random
 import sys
 import time
@@ -249,39 +255,61 @@ def run_one(rng: random.Random, index: int, max_s: float = RUN_S) -> dict[str, A
     }
 
 
-def soak(shifts: int, seed: int = 1, progress: Path | None = None) -> SoakSummary:
-    """Run ``shifts`` shifts; with ``progress``, the summary so far is rewritten there every
-    50 shifts (a long run interrupted still leaves its counts)."""
-    rng = random.Random(seed)
+def shift_rng(seed: int, index: int) -> random.Random:
+    """The random stream of shift ``index`` of the soak with ``seed`` (independent of others)."""
+    return random.Random(f"fault-soak/{seed}/{index}")
+
+
+def _run_indexed(job: tuple[int, int]) -> dict[str, Any]:
+    seed, index = job
+    row = run_one(shift_rng(seed, index), index)
+    row["replay"] = f"tests/faults/soak.py --seed {seed} --only {index}"
+    return row
+
+
+def soak(shifts: int, seed: int = 1, progress: Path | None = None, workers: int = 1) -> SoakSummary:
+    """Run ``shifts`` shifts (in ``workers`` processes); with ``progress``, the summary so far
+    is rewritten there every 50 shifts (a long run interrupted still leaves its counts)."""
     summary = SoakSummary()
     started = time.perf_counter()
-    for index in range(shifts):
-        row = run_one(rng, index)
-        summary.shifts += 1
-        summary.by_fault[row["fault"]] += 1
-        summary.outcomes_by_fault.setdefault(row["fault"], Counter())[row["outcome"]] += 1
-        bad = False
-        if row["exception"] is not None or row["internal_errors"]:
-            summary.unhandled_exceptions += 1
-            bad = True
-        if row["unsafe_count"]:
-            summary.unsafe_shifts += 1
-            summary.unsafe_commands += row["unsafe_count"]
-            bad = True
-        if row["outcome"] == "completed":
-            summary.completed += 1
-        elif row["outcome"] == "documented_reaction":
-            summary.documented_reaction += 1
-        else:
-            summary.undocumented += 1
-            bad = True
-        if bad:
-            summary.failures.append(row)
-        if progress is not None and summary.shifts % 50 == 0:
-            summary.wall_s = time.perf_counter() - started
-            progress.write_text(json.dumps(summary.as_dict(), indent=2) + "\n")
+    jobs = [(seed, index) for index in range(shifts)]
+    if workers > 1:
+        with multiprocessing.get_context("spawn").Pool(workers) as pool:
+            for row in pool.imap(_run_indexed, jobs):
+                _count(summary, row, progress, started)
+    else:
+        for job in jobs:
+            _count(summary, _run_indexed(job), progress, started)
     summary.wall_s = time.perf_counter() - started
     return summary
+
+
+def _count(
+    summary: SoakSummary, row: dict[str, Any], progress: Path | None, started: float
+) -> None:
+    summary.shifts += 1
+    summary.by_fault[row["fault"]] += 1
+    summary.outcomes_by_fault.setdefault(row["fault"], Counter())[row["outcome"]] += 1
+    bad = False
+    if row["exception"] is not None or row["internal_errors"]:
+        summary.unhandled_exceptions += 1
+        bad = True
+    if row["unsafe_count"]:
+        summary.unsafe_shifts += 1
+        summary.unsafe_commands += row["unsafe_count"]
+        bad = True
+    if row["outcome"] == "completed":
+        summary.completed += 1
+    elif row["outcome"] == "documented_reaction":
+        summary.documented_reaction += 1
+    else:
+        summary.undocumented += 1
+        bad = True
+    if bad:
+        summary.failures.append(row)
+    if progress is not None and summary.shifts % 50 == 0:
+        summary.wall_s = time.perf_counter() - started
+        progress.write_text(json.dumps(summary.as_dict(), indent=2) + "\n")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -289,8 +317,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--shifts", type=int, default=2000)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    parser.add_argument(
+        "--only", type=int, default=None, metavar="INDEX", help="replay shift INDEX alone"
+    )
     args = parser.parse_args(argv)
-    summary = soak(args.shifts, args.seed, progress=args.out)
+    if args.shifts < 0 or args.workers < 1:
+        parser.error("--shifts must be >= 0 and --workers >= 1")
+    if args.only is not None:
+        row = _run_indexed((args.seed, args.only))
+        print(json.dumps(row, indent=2))
+        clean = not (row["exception"] or row["internal_errors"] or row["unsafe_count"])
+        return 0 if clean and row["outcome"] != "undocumented" else 1
+    summary = soak(args.shifts, args.seed, progress=args.out, workers=args.workers)
     text = json.dumps(summary.as_dict(), indent=2)
     print(text)
     if args.out is not None:
