@@ -27,13 +27,15 @@ class PiController:
         """Clear the integrator (or seed it, for bumpless transfer)."""
         self.integral = integral if math.isfinite(integral) else 0.0
 
-    def update(self, error: float, dt_s: float) -> float:
-        """One step; returns the clamped output. Non-finite errors give 0 and leave the state."""
+    def update(self, error: float, dt_s: float, integrate: bool = True) -> float:
+        """One step; returns the clamped output. Non-finite errors give 0 and leave the state.
+        With ``integrate`` False the integral is held (the caller knows the actuator cannot
+        deliver what is asked)."""
         if not math.isfinite(error):
             return 0.0
         kp, ki, limit = self.kp, self.ki, self.limit
         proportional = kp * error
-        candidate = self.integral + error * dt_s
+        candidate = self.integral + error * dt_s if integrate else self.integral
         unclamped = proportional + ki * candidate
         # integrate only if not pushing further into saturation
         if (unclamped > limit and error > 0.0) or (unclamped < -limit and error < 0.0):

@@ -43,10 +43,8 @@ class SpeedSyncController:
         inverter's reported torque (NaN: unknown, no hold)."""
         sense = 1.0 if self.request_nm >= 0.0 else -1.0
         short_nm = sense * (self.request_nm - reported_torque_nm)  # NaN: never held
-        held = self.pi.integral if short_nm > self.shortfall_nm else None
-        self.request_nm = -self.pi.update(speed_difference, dt_s)
-        if held is not None:
-            self.pi.integral = held
+        integrate = not short_nm > self.shortfall_nm
+        self.request_nm = -self.pi.update(speed_difference, dt_s, integrate)
         return self.request_nm
 
 
