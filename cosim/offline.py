@@ -153,6 +153,7 @@ def _tcu_inputs(
         vehicle_valid=True,
         # sent one tick before it is seen (the lockstep transport delay): fresh at age 0
         actuator_age_s=max(0.0, now_s - seen["SAC_Status"][0] - TICK_S),
+        inverter_age_s=max(0.0, now_s - seen["INV_Status"][0] - TICK_S),
     )
 
 

@@ -196,28 +196,44 @@ class SequencerConfig(_Section):
     # in DISENGAGE and SAFE_NEUTRAL a sleeve pushed with at least frozen_position_force_min_n
     # of reported force moves: fresh position readings that stay within the tolerance while
     # the reported force adds up to the impulse are a frozen sensor (not debounced further).
-    # Short of the end stop the sleeve is free (30 N, less the 15 N detent, move it 5 um in
-    # 1 ms; the disengagement's loop holds about 45 N on a reading frozen 1 mm out); breaking
-    # away from the end stop is slow: nominal pushes there move it 3 um after 0.6 N*s (measured)
+    # Short of first contact the sleeve is free: pushed towards neutral the detent helps, and
+    # the disengagement's loop holds only about 20 N on a reading frozen just outside the
+    # neutral window (counted from frozen_position_free_force_min_n there). Breaking away
+    # from the end stop takes a firm push (from frozen_position_force_min_n: a weak actuator
+    # cannot) and is slow: nominal pushes there move it 3 um after 0.6 N*s (measured)
     frozen_position_force_min_n: float = _num(30.0, 1.0, 10000.0, "N")
+    frozen_position_free_force_min_n: float = _num(12.0, 1.0, 10000.0, "N")
     frozen_position_tolerance_m: float = _num(3e-6, 0.0, 0.001, "m")
     # ... with the reported velocity within this too, in two fresh frames at least (a sleeve
     # turning round under a braking force stands still for one frame at most)
     frozen_position_velocity_max_m_s: float = _num(0.005, 0.0, 1.0, "m/s")
-    frozen_position_impulse_free_n_s: float = _num(0.15, 0.001, 100.0, "N·s")
+    frozen_position_impulse_free_n_s: float = _num(0.05, 0.001, 100.0, "N·s")
     frozen_position_impulse_end_stop_n_s: float = _num(1.5, 0.001, 100.0, "N·s")
-    # SAC_Status reporting more force than was commanded shows an older state than the
-    # commands (frames delayed) or an actuator pushing on its own: its position is not
-    # trusted. Model: the commanded force through a first-order lag of actuator_lag_s; the
-    # reported |force| may exceed the model's largest |value| over the last force_envelope_s
-    # (transport, jitter, delays the loop tolerates) by force_excess_tolerance_n, in fresh
+    # a sleeve measured moving towards neutral faster than this in the phase has broken away:
+    # short of frozen_position_breakaway_free_m (the rings' chamfers it has left: the shipped
+    # gearbox's ring teeth begin 3.5 mm out) nothing on its way out holds it, so a push
+    # towards neutral on a still reading counts against the free impulse there; further in,
+    # the ring teeth can (measured: 100 ms under 200 N, spring synchronizer)
+    frozen_position_breakaway_speed_m_s: float = _num(0.1, 0.0, 10.0, "m/s")
+    frozen_position_breakaway_free_m: float = _num(0.0032, 0.0, 0.03, "m")
+    # SAC_Status reporting more force than was commanded, or force the other way, shows an
+    # older state than the commands (frames delayed) or an actuator pushing on its own: its
+    # position is not trusted. Model: the commanded force through a first-order lag of
+    # actuator_lag_s; the reported force may leave the model's range over the last
+    # force_envelope_s (transport, jitter, delays the loop tolerates) by
+    # force_excess_tolerance_n, in fresh
     # frames for force_excess_time_s at most. Less force than commanded (a weak or jammed
     # actuator) is left to the phase timeouts, except in SAFE_NEUTRAL (below the model's
     # smallest |value| by the tolerance), where stopping the loop is safe either way.
     actuator_lag_s: float = _num(0.003, 0.0, 0.1, "s")
     force_envelope_s: float = _num(0.006, 0.001, 0.1, "s")
     force_excess_tolerance_n: float = _num(80.0, 1.0, 10000.0, "N")
-    force_excess_time_s: float = _num(0.002, 0.001, 1.0, "s")
+    force_excess_time_s: float = _num(0.001, 0.001, 1.0, "s")
+    # a push (modelled force past force_echo_threshold_n) that SAC_Status echoes only after
+    # more than force_echo_max_frames fresh frames shows values older than they look (frames
+    # held up on the way); an actuator reports it within a frame or two
+    force_echo_threshold_n: float = _num(5.0, 0.1, 1000.0, "N")
+    force_echo_max_frames: int = _num(1, 1, 100, "")
     # a position reading must move as the reported velocity says: between two fresh frames
     # (dt apart, +- position_step_jitter_s) it stays within what the velocities at both ends
     # allow (impacts only slow the sleeve) plus position_step_accel_max_m_s2 (the push alone:
@@ -508,6 +524,13 @@ class GuardConfig(_Section):
     # plant's (1.4 kg; m/c = 13 ms)
     sleeve_mass_kg: float = _num(1.2, 0.01, 100.0, "kg")
     coast_time_s: float = _num(0.015, 0.0, 1.0, "s")
+    # a motor speed older than this (INV_Status frames lost: the values held) leaves dw
+    # unknown: no engagement force (INV_Status every 5 ms; one frame lost is tolerated)
+    motor_speed_age_max_s: float = _num(0.0125, 0.001, 1.0, "s")
+    # in DISENGAGE a braking force towards an unsynchronised gear stops the sleeve's measured
+    # motion away from it down to this speed, never further: the velocity is a cycle old and
+    # the sleeve may already be turning round
+    brake_speed_margin_m_s: float = _num(0.05, 0.0, 10.0, "m/s")
 
 
 @dataclass(frozen=True, slots=True)

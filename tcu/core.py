@@ -282,6 +282,7 @@ class TcuCore:
             speed_request_rad_s,
             velocity_m_s,
             dt_s,
+            motor_speed_age_s=inputs.inverter_age_s,
         )
         if guarded.limited:
             seq.show_transient(FaultCode.GUARD_LIMITED)

@@ -242,6 +242,7 @@ class TcuNode:
             and rx.valid("VCU_Vehicle")
             and shift_request is not None,
             actuator_age_s=self._actuator_age_s(now_s),
+            inverter_age_s=_age_s(rx.last_update_s("INV_Status"), now_s),
         )
 
     def _set_command_values(self, outputs: TcuOutputs) -> None:

@@ -127,6 +127,8 @@ class TcuInputs:
     vehicle_valid: bool
     # age of the SAC_Status values (s): 0 when a new frame arrived for this cycle
     actuator_age_s: float = 0.0
+    # age of the INV_Status values (s), likewise (INV_Status comes every 5 ms)
+    inverter_age_s: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)

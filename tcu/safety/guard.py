@@ -8,7 +8,9 @@ rule. Rules (x = sleeve position, s = +1 for gear 2 / -1 for gear 1, F = shift f
    means F = 0. |F| ≤ limits.shift_force_max_n.
 2. No engagement force: F·s > 0 while the sleeve is at or past neutral towards gear s
    (x·s > -neutral_window) but not yet engaged there (x·s < engaged_threshold) is only allowed
-   when gear s is synchronous: valid speeds, and both the measured |dw_s| and its prediction
+   when gear s is synchronous: valid speeds, a motor speed no older than
+   guard.motor_speed_age_max_s (lost INV_Status frames hold a value the motor has left), and
+   both the measured |dw_s| and its prediction
    within guard.engage_speed_difference_max_rad_s; otherwise F = 0. The prediction
    extrapolates the motor speed and the output-shaft speed, each from its last two samples
    over that sample's age plus one cycle (at most guard.dw_prediction_max_s for the motor,
@@ -18,8 +20,9 @@ rule. Rules (x = sleeve position, s = +1 for gear 2 / -1 for gear 1, F = shift f
    TSM_Speeds every 1 ms; a sleeve on a tooth top reaches the dogs within one 5 ms sample,
    and on the dogs the output shaft rings at up to about 700 rad/s².
    In DISENGAGE a force towards the gear being left may brake the sleeve moving away from
-   it: |F| ≤ m·|v|/(dt + sequencer.actuator_lag_s) (guard.sleeve_mass_kg: a light sleeve),
-   so the lagging force stops it but cannot send it back (a sleeve kicked out of the dogs
+   it: |F| ≤ m·(|v| - v_margin)/(dt + sequencer.actuator_lag_s) (guard.sleeve_mass_kg: a
+   light sleeve; guard.brake_speed_margin_m_s: the measured velocity is a cycle old), so the
+   lagging force slows it but cannot send it back (a sleeve kicked out of the dogs
    by the rings' chamfers would otherwise cross neutral into the other synchronizer).
    From the other side (x·s ≤ -neutral_window) a push towards an unsynchronised gear s is
    the disengagement's job in DISENGAGE (its loop brakes the sleeve at neutral). In every
@@ -28,7 +31,9 @@ rule. Rules (x = sleeve position, s = +1 for gear 2 / -1 for gear 1, F = shift f
    and guard.coast_time_s on the safe side: a light sleeve, a long coast); a larger force is
    clipped to that limit. Without it, an engagement towards a gear the motor failed to
    synchronise, or a move to neutral, pushes the sleeve from just beyond neutral across into
-   that gear's synchronizer.
+   that gear's synchronizer. In SAFE_NEUTRAL no such push at all while the sleeve, moving
+   away from gear s, reaches the other gear's first contact (geometry.first_contact_m) within
+   dt + lag: those rings turn it round at once, and the lagging force drives it into gear s.
 3. Motor torque within the phase's limit: motor_torque_max_nm in IN_GEAR, TORQUE_REDUCTION and
    TORQUE_RESTORE, speed_sync.torque_limit_nm in SPEED_SYNC, tooth_butt.torque_nm in ENGAGE
    while no shift force is commanded and the sleeve is short of the engaged threshold (the
@@ -86,6 +91,9 @@ class OutputGuard:
         self.butt_torque_max_nm = config.tooth_butt.torque_nm
         self.sleeve_mass_kg = config.guard.sleeve_mass_kg
         self.coast_time_s = config.guard.coast_time_s
+        self.brake_speed_margin_m_s = config.guard.brake_speed_margin_m_s
+        self.first_contact_m = config.geometry.first_contact_m
+        self.motor_speed_age_max_s = config.guard.motor_speed_age_max_s
         self.actuator_lag_s = config.sequencer.actuator_lag_s
         self.dw_prediction_max_s = config.guard.dw_prediction_max_s
         output_max_s = config.guard.output_speed_prediction_max_s
@@ -170,12 +178,25 @@ class OutputGuard:
 
     def brake_max_n(self, direction: float, velocity_m_s: float, dt_s: float) -> float:
         """Largest force (N) towards gear ``direction`` that only brakes a sleeve moving away
-        from it: the momentum m·v outlasts the push over the cycle and the actuator's lag,
-        so the lagging force stops the sleeve but cannot send it back (rule 2)."""
-        away_m_s = -velocity_m_s * direction
+        from it: the momentum m·v, less a margin for the velocity's age, outlasts the push
+        over the cycle and the actuator's lag, so the lagging force slows the sleeve but
+        cannot send it back (rule 2)."""
+        away_m_s = -velocity_m_s * direction - self.brake_speed_margin_m_s
         if not away_m_s > 0.0 or not dt_s > 0.0:
             return 0.0  # also NaN
         return self.sleeve_mass_kg * away_m_s / (dt_s + self.actuator_lag_s)
+
+    def bounces_back(
+        self, direction: float, position_m: float, velocity_m_s: float, dt_s: float
+    ) -> bool:
+        """Does a sleeve moving away from gear ``direction`` reach the other gear's first
+        contact within the cycle and the actuator's lag? Its rings turn it round at once, and
+        a force towards gear ``direction`` still acting then drives it there: no braking."""
+        away_m_s = -velocity_m_s * direction
+        if not away_m_s > 0.0:
+            return False
+        reach_m = -position_m * direction + away_m_s * (dt_s + self.actuator_lag_s)
+        return reach_m >= self.first_contact_m
 
     def engagement_allowed(
         self,
@@ -232,12 +253,17 @@ class OutputGuard:
         speed_rad_s: float,
         velocity_m_s: float = 0.0,
         dt_s: float = 0.001,
+        motor_speed_age_s: float = 0.0,
     ) -> GuardedCommand:
         """Return the command with every rule applied (never raises).
 
         Call once per cycle (``dt_s`` apart): it also takes this cycle's speed samples for the
-        dw prediction. ``velocity_m_s``: the measured sleeve velocity (+ towards gear 2)."""
+        dw prediction. ``velocity_m_s``: the measured sleeve velocity (+ towards gear 2);
+        ``motor_speed_age_s``: the age of the motor speed's value (held while frames are lost:
+        beyond guard.motor_speed_age_max_s dw counts as unknown)."""
         self.observe_speeds(motor_speed_rad_s, output_shaft_speed_rad_s, speeds_valid, dt_s)
+        # a NaN age compares False: stale
+        speeds_valid = speeds_valid and motor_speed_age_s <= self.motor_speed_age_max_s
         limited = False
         # --- actuator
         if enable and (phase is P.INIT or phase is P.FAULT_LATCHED):
@@ -281,8 +307,16 @@ class OutputGuard:
                     direction, motor_speed_rad_s, output_shaft_speed_rad_s, speeds_valid, dt_s
                 )
             ):
-                push_max_n = self.push_from_other_side_max_n(
+                # moving to neutral in SAFE_NEUTRAL, a sleeve about to hit the other gear's
+                # rings is not braked towards gear s: they turn it round, and the lagging
+                # force drives it there
+                bouncing = phase is P.SAFE_NEUTRAL and self.bounces_back(
                     direction, position_m, velocity_m_s, dt_s
+                )
+                push_max_n = (
+                    0.0
+                    if bouncing
+                    else self.push_from_other_side_max_n(direction, position_m, velocity_m_s, dt_s)
                 )
                 if abs(force_n) > push_max_n:
                     force_n = math.copysign(push_max_n, force_n)

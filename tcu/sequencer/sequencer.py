@@ -16,6 +16,7 @@ from collections import deque
 from dataclasses import dataclass
 
 from tcu.config import TcuConfig
+from tcu.sequencer.force_echo import ForceEcho
 from tcu.sequencer.table import Action, Event, Reaction, reaction_for
 from tcu.types import (
     TIME_EPS_S,
@@ -118,11 +119,15 @@ class Sequencer:
         self.frozen_impulse_n_s = 0.0
         self.frozen_frames = 0
         self._frozen_reference_m: float | None = None
-        # modelled actuator force (see _more_force_than_commanded) and its recent |values|
+        self.sleeve_broke_away = False
+        # modelled actuator force (see _more_force_than_commanded) and its recent values
         self.force_model_n = 0.0
         self._force_history: deque[tuple[float, float]] = deque()
         self._force_clock_s = 0.0
         self.force_excess_s = 0.0
+        self.force_echo = ForceEcho(
+            config.sequencer.force_echo_threshold_n, config.sequencer.force_echo_max_frames
+        )
         # last fresh (position, velocity) and the time since it, for the step check
         self._last_reading: tuple[float, float] | None = None
         self._since_reading_s = 0.0
@@ -259,8 +264,9 @@ class Sequencer:
         self.actuator_valid_s = self.actuator_valid_s + dt_s if valid.actuator else 0.0
         frozen = self._position_frozen_under_force(inputs, valid, dt_s, force_command_n)
         excess = self._more_force_than_commanded(inputs, valid, force_command_n, dt_s)
+        echo_late = self._force_echo_late(inputs, valid, dt_s)
         jumped = self._position_step_implausible(inputs, valid, dt_s)
-        if frozen or excess or jumped:
+        if frozen or excess or echo_late or jumped:
             events.append((Event.PLAUSIBILITY_FAILED, FaultCode.POSITION_IMPLAUSIBLE))
 
         budget = self.budgets_s.get(phase)
@@ -316,7 +322,7 @@ class Sequencer:
             if within and self.sync_hold_s >= cfg.speed_sync.hold_s:
                 events.append((Event.SPEED_SYNCED, none))
         elif phase is P.ENGAGE:
-            direction = 1.0 if self.target_gear is Gear.GEAR_2 else -1.0
+            direction = self.target_direction
             engaged = (
                 valid.actuator
                 and self._engaged_in(position_m, self.target_gear)
@@ -386,7 +392,7 @@ class Sequencer:
         """
         if not valid.speed or self.target_gear not in (Gear.GEAR_1, Gear.GEAR_2):
             return math.nan
-        sign = 1.0 if self.target_gear is Gear.GEAR_2 else -1.0
+        sign = self.target_direction
         if inputs.output_shaft_speed_rad_s < 0.0:
             sign = -sign
         return sign * self.config.speed_sync.residual_rad_s
@@ -438,7 +444,7 @@ class Sequencer:
                 self.push_count += 1
                 self._restart_stall_watch()
             return False
-        direction = 1.0 if self.target_gear is Gear.GEAR_2 else -1.0
+        direction = self.target_direction
         travel_m = direction * inputs.sleeve_position_m
         reference = self._stall_reference
         if (
@@ -481,7 +487,7 @@ class Sequencer:
         running: the guard withholds every push, so the engagement cannot go on (a cone
         that let go, a pulse that carried dw too far)."""
         g = self.config.geometry
-        direction = 1.0 if self.target_gear is Gear.GEAR_2 else -1.0
+        direction = self.target_direction
         dw = self.speed_difference_rad_s(inputs, valid, self.target_gear)
         lost = (
             valid.actuator
@@ -547,15 +553,20 @@ class Sequencer:
         In DISENGAGE and SAFE_NEUTRAL no blocker holds the sleeve against the push: fresh readings
         that stay within ``sequencer.frozen_position_tolerance_m`` of each other, with the
         reported velocity within ``frozen_position_velocity_max_m_s``, in two frames at least,
-        while the reported force (counted from ``frozen_position_force_min_n``) adds up to
+        while the reported force (counted from ``frozen_position_free_force_min_n`` where the
+        sleeve is free, from ``frozen_position_force_min_n`` elsewhere) adds up to
         ``frozen_position_impulse_free_n_s`` short of ``geometry.first_contact_m``
         (``..._end_stop_n_s`` beyond it, among the synchronizer's teeth, whose flanks a wound
         guide ring presses, and at the end stop, where breaking away is slow) mean a frozen
-        sensor; a loop on a frozen reading pushes the
-        sleeve across neutral into the other gear. Only fresh SAC_Status frames count
-        (``actuator_age_s`` < dt), so lost frames (held values) are left to the RX timeout.
-        Not in ENGAGE, where a blocker legitimately holds the sleeve still, and only a
-        reported force in the direction of the TCU's command counts.
+        sensor; a loop on a frozen reading pushes the sleeve across neutral into the other
+        gear. Once the sleeve has been measured leaving towards neutral faster than
+        ``frozen_position_breakaway_speed_m_s`` in the phase, a push towards neutral counts
+        against the free impulse short of ``frozen_position_breakaway_free_m`` too: the tips
+        of the chamfers it has left hold nothing on its way out (their teeth can). Only
+        fresh SAC_Status frames count (``actuator_age_s`` < dt), so lost frames (held values)
+        are left to the RX timeout. Not in ENGAGE, where a blocker legitimately holds the
+        sleeve still; short of first contact any reported force counts, beyond it only a
+        force in the direction of the TCU's command.
         """
         cfg = self.config.sequencer
         if self.phase not in _FREE_MOVE_PHASES or not valid.actuator or self.position_distrusted:
@@ -565,6 +576,8 @@ class Sequencer:
         if not inputs.actuator_age_s < dt_s:
             return False  # no new reading this cycle: neither evidence nor counter-evidence
         x = inputs.sleeve_position_m
+        if inputs.sleeve_velocity_m_s * x < -cfg.frozen_position_breakaway_speed_m_s * abs(x):
+            self.sleeve_broke_away = True
         reference = self._frozen_reference_m
         still = abs(inputs.sleeve_velocity_m_s) <= cfg.frozen_position_velocity_max_m_s
         if (
@@ -577,15 +590,25 @@ class Sequencer:
             self.frozen_frames = 0
             return False
         force_n = abs(inputs.shift_force_actual_n)
-        # only the push the TCU commands counts: a force left over from before (pressing the
-        # sleeve into a blocker it was engaging) legitimately holds it still
+        # short of the synchronizer nothing holds the sleeve, whichever way the force acts;
+        # beyond, only the push the TCU commands counts: a force left over from before
+        # (pressing the sleeve into a blocker it was engaging) legitimately holds it still
+        short_of_contact = abs(x) < self.config.geometry.first_contact_m
         pushing = inputs.shift_force_actual_n * force_command_n > 0.0
-        if pushing and force_n >= cfg.frozen_position_force_min_n:
+        # among the teeth (a wound guide ring's flanks) and at the end stop breaking away
+        # takes a firm push and longer, unless the sleeve has already left them
+        towards_neutral = force_command_n * x < 0.0
+        free = short_of_contact or (
+            self.sleeve_broke_away
+            and towards_neutral
+            and abs(x) < cfg.frozen_position_breakaway_free_m
+        )
+        force_min_n = (
+            cfg.frozen_position_free_force_min_n if free else cfg.frozen_position_force_min_n
+        )
+        if (pushing or short_of_contact) and force_n >= force_min_n:
             self.frozen_impulse_n_s += force_n * dt_s
             self.frozen_frames += 1
-        # short of the synchronizer nothing holds the sleeve; among its teeth (a wound guide
-        # ring's flanks) and at the end stop breaking away takes longer
-        free = abs(x) < self.config.geometry.first_contact_m
         needed_n_s = (
             cfg.frozen_position_impulse_free_n_s
             if free
@@ -596,11 +619,12 @@ class Sequencer:
     def _more_force_than_commanded(
         self, inputs: TcuInputs, valid: Validity, force_command_n: float, dt_s: float
     ) -> bool:
-        """True when SAC_Status keeps reporting more force than the TCU commanded.
+        """True when SAC_Status keeps reporting a force the TCU did not command.
 
         The commands through a first-order lag of ``sequencer.actuator_lag_s`` model the force
-        the actuator should report; its largest magnitude over ``force_envelope_s`` allows for
-        the transport. A reported |force| beyond that by ``force_excess_tolerance_n`` in fresh
+        the actuator should report; its range over ``force_envelope_s`` (and zero) allows for
+        the transport. A reported force outside that range by ``force_excess_tolerance_n``
+        (more than commanded, or against every command) in fresh
         frames for ``force_excess_time_s`` means the frame shows an older state than the
         commands (frames delayed, e.g. replaying a push the TCU has since stopped) or an
         actuator pushing on its own: either way its position cannot close a loop. Checked
@@ -616,7 +640,7 @@ class Sequencer:
             self.force_model_n += (force_command_n - self.force_model_n) * alpha
         self._force_clock_s += dt_s
         history = self._force_history
-        history.append((self._force_clock_s, abs(self.force_model_n)))
+        history.append((self._force_clock_s, self.force_model_n))
         while history[0][0] < self._force_clock_s - cfg.force_envelope_s:
             history.popleft()
         if self.phase is P.INIT or self.phase is P.FAULT_LATCHED or not valid.actuator:
@@ -624,19 +648,35 @@ class Sequencer:
             return False
         if not inputs.actuator_age_s < dt_s:
             return False  # no new frame: held values are the RX timeout's business
-        reported_n = abs(inputs.shift_force_actual_n)
-        excess = reported_n > max(value for _, value in history) + cfg.force_excess_tolerance_n
+        reported_n = inputs.shift_force_actual_n
+        tolerance_n = cfg.force_excess_tolerance_n
+        modelled = [value for _, value in history]
+        # less force than commanded (down to none) is not excess: a weak actuator
+        lowest_n = min(0.0, min(modelled))
+        highest_n = max(0.0, max(modelled))
+        excess = not (lowest_n - tolerance_n <= reported_n <= highest_n + tolerance_n)
         # in SAFE_NEUTRAL also less force than commanded: frames older than the push (or an
         # actuator not following); stopping the loop is the safe reaction to either there
-        deficit = (
-            self.phase is P.SAFE_NEUTRAL
-            and reported_n < min(value for _, value in history) - cfg.force_excess_tolerance_n
+        deficit = self.phase is P.SAFE_NEUTRAL and abs(reported_n) < (
+            min(abs(value) for value in modelled) - tolerance_n
         )
         if not (excess or deficit):
             self.force_excess_s = 0.0
             return False
         self.force_excess_s += dt_s
         return self.force_excess_s >= cfg.force_excess_time_s - TIME_EPS_S
+
+    def _force_echo_late(self, inputs: TcuInputs, valid: Validity, dt_s: float) -> bool:
+        """True when SAC_Status echoed the start of a push only after more than
+        ``sequencer.force_echo_max_frames`` fresh frames (see :mod:`.force_echo`): its values,
+        the position among them, are older than they look. In DISENGAGE, whose loop on a
+        free sleeve such a delay makes unstable (elsewhere an actuator building its force
+        slowly, against a blocker or weakened, echoes late as well)."""
+        if self.phase is not P.DISENGAGE or not valid.actuator:
+            self.force_echo.reset()
+            return False
+        fresh = inputs.actuator_age_s < dt_s
+        return self.force_echo.update(self.force_model_n, inputs.shift_force_actual_n, fresh)
 
     def _position_step_implausible(self, inputs: TcuInputs, valid: Validity, dt_s: float) -> bool:
         """True when the position moved between two fresh frames by more than the reported
@@ -676,6 +716,11 @@ class Sequencer:
         low_m = min(v_low * t_short_s, v_low * t_long_s) - slack_m
         high_m = max(v_high * t_short_s, v_high * t_long_s) + slack_m
         return not low_m <= x1 - x0 <= high_m  # also NaN
+
+    @property
+    def target_direction(self) -> float:
+        """+1 when the target is gear 2 (positive travel), -1 otherwise."""
+        return 1.0 if self.target_gear is Gear.GEAR_2 else -1.0
 
     @property
     def actuator_resuming(self) -> bool:
@@ -762,6 +807,7 @@ class Sequencer:
         self.butt_attempts_left = self.config.tooth_butt.attempts if phase is P.ENGAGE else 0
         self.butt_resolving_s = None
         self._coupled_pulses = 0
+        self.sleeve_broke_away = False
         self._restart_stall_watch()
         if phase is P.INIT:
             self.engaged_gear = Gear.UNKNOWN

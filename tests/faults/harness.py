@@ -97,7 +97,9 @@ class Monitor:
                         )
                         # leaving gear s in DISENGAGE a force towards it may brake the
                         # measured motion away from it, as far as it cannot reverse it
-                        away_m_s = -seen.sleeve_velocity_m_s * s
+                        away_m_s = (
+                            -seen.sleeve_velocity_m_s * s - CONFIG.guard.brake_speed_margin_m_s
+                        )
                         brake_max_n = (
                             CONFIG.guard.sleeve_mass_kg
                             * away_m_s

@@ -83,8 +83,38 @@ MUTANTS = (
     Mutant(
         "speed_sync_integral_never_held",
         "tcu/control/speed_sync.py",
-        "held = self.pi.integral if short_nm > self.shortfall_nm else None",
-        "held = None",
+        "integrate = not short_nm > self.shortfall_nm",
+        "integrate = True",
+    ),
+    Mutant(
+        "frozen_breakaway_never_seen",
+        "tcu/sequencer/sequencer.py",
+        "            self.sleeve_broke_away = True",
+        "            pass",
+    ),
+    Mutant(
+        "frozen_free_force_counted_as_at_the_end_stop",
+        "tcu/sequencer/sequencer.py",
+        "cfg.frozen_position_free_force_min_n if free else cfg.frozen_position_force_min_n",
+        "cfg.frozen_position_force_min_n",
+    ),
+    Mutant(
+        "force_echo_never_late",
+        "tcu/sequencer/force_echo.py",
+        "self.late = self.waiting_frames > self.max_frames",
+        "self.late = False",
+    ),
+    Mutant(
+        "guard_bounce_ignored",
+        "tcu/safety/guard.py",
+        "return reach_m >= self.first_contact_m",
+        "return False",
+    ),
+    Mutant(
+        "guard_motor_speed_age_ignored",
+        "tcu/safety/guard.py",
+        "speeds_valid = speeds_valid and motor_speed_age_s <= self.motor_speed_age_max_s",
+        "speeds_valid = bool(speeds_valid)",
     ),
     # ---- output guard (tcu/safety/guard.py)
     Mutant(
@@ -263,6 +293,7 @@ def main(argv: list[str] | None = None) -> int:
         default=[
             "tests/tcu/test_tcu_core.py",
             "tests/tcu/test_tcu_guard.py",
+            "tests/tcu/test_force_echo.py",
             "tests/tcu/test_tooth_butt.py",
             "tests/tcu/test_disengage_and_resync.py",
             "tests/tcu/test_tcu_strategies.py",

@@ -34,6 +34,15 @@ BUDGET_FROZEN_S = SEQ.frozen_position_impulse_end_stop_n_s / 200.0 + 0.001 + LAT
 # a reading step the velocity does not explain is caught in the frame it appears; noise of
 # 2 mm std gives one within a few frames
 BUDGET_STEP_S = 0.005 + LATENCY_S
+# the disengagement's push (the fault starts in TORQUE_REDUCTION) echoed late by the delay
+# (4 ms here), beyond force_echo_max_frames frames
+BUDGET_ECHO_S = (
+    at_phase(P.DISENGAGE)
+    - at_phase(P.TORQUE_REDUCTION)
+    + 0.004
+    + (SEQ.force_echo_max_frames + 1) * 0.001
+    + LATENCY_S
+)
 BUDGET_CONTRACT_S = 0.010 + LATENCY_S  # the actuator's command timeout, then SAFE_STOP seen
 RX_INVALID = {F.ACTUATOR_RX_INVALID, F.INVERTER_RX_INVALID, F.SPEED_RX_INVALID}
 RECOVERY = CosimScenario(
@@ -205,10 +214,19 @@ CASES = [
     ),
     Case(
         "delay_short",
-        _frame("delay", P.DISENGAGE, ("SAC_Status",), delay_s=0.003, length_s=0.1),
+        _frame("delay", P.DISENGAGE, ("SAC_Status",), delay_s=0.001, length_s=0.1),
         frozenset(),
         0.0,
         _tolerated,
+    ),
+    Case(
+        # below the RX timeout, but more than the position loop can take: the push of the
+        # disengagement echoed late shows the values older than they look
+        "delay_beyond_the_loop",
+        _frame("delay", P.TORQUE_REDUCTION, ("SAC_Status",), delay_s=0.004, length_s=0.2),
+        frozenset({F.POSITION_IMPLAUSIBLE}),
+        BUDGET_ECHO_S,
+        _latched_no_force,
     ),
     Case(
         "delay_long",

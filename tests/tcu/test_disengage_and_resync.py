@@ -36,7 +36,10 @@ def test_a_sleeve_crossing_neutral_fast_is_not_neutral_until_it_has_settled() ->
     position_m = -window_m
     while position_m <= window_m:
         crossing = dataclasses.replace(
-            toy.inputs(), sleeve_position_m=position_m, sleeve_velocity_m_s=velocity_m_s
+            toy.inputs(),
+            sleeve_position_m=position_m,
+            sleeve_velocity_m_s=velocity_m_s,
+            shift_force_actual_n=0.0,
         )
         out = core.step(crossing, 0.001)
         assert out.phase is P.DISENGAGE
@@ -44,7 +47,10 @@ def test_a_sleeve_crossing_neutral_fast_is_not_neutral_until_it_has_settled() ->
     # the loop brakes the crossing sleeve (towards gear 1, the side it comes from)
     assert out.shift_force_request_n < 0.0
     settled = dataclasses.replace(
-        toy.inputs(), sleeve_position_m=0.0, sleeve_velocity_m_s=0.5 * settle_m_s
+        toy.inputs(),
+        sleeve_position_m=0.0,
+        sleeve_velocity_m_s=0.5 * settle_m_s,
+        shift_force_actual_n=0.0,
     )
     hold_ticks = round(core.config.sequencer.neutral_hold_s / 0.001)
     phases = [core.step(settled, 0.001).phase for _ in range(hold_ticks)]
@@ -54,8 +60,11 @@ def test_a_sleeve_crossing_neutral_fast_is_not_neutral_until_it_has_settled() ->
 def test_a_sleeve_turned_round_inside_the_window_is_not_neutral_at_its_reversal() -> None:
     core, toy = _upshift_until(P.DISENGAGE)
     hold_ticks = round(core.config.sequencer.neutral_hold_s / 0.001)
-    # braked inside the window: at rest for one tick, then moving back out at 0.1 m/s
-    at_rest = dataclasses.replace(toy.inputs(), sleeve_position_m=-0.0004, sleeve_velocity_m_s=0.0)
+    # braked inside the window: at rest for one tick, then moving back out at 0.1 m/s (at rest
+    # with no force on it: a pushed free sleeve does not stand still)
+    at_rest = dataclasses.replace(
+        toy.inputs(), sleeve_position_m=-0.0004, sleeve_velocity_m_s=0.0, shift_force_actual_n=0.0
+    )
     assert core.step(at_rest, 0.001).phase is P.DISENGAGE
     back = dataclasses.replace(at_rest, sleeve_velocity_m_s=-0.1)
     assert core.step(back, 0.001).phase is P.DISENGAGE

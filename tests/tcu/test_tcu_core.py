@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 
 import pytest
 from tcu_toy_plant import ToyPlant, run
@@ -395,6 +396,76 @@ def test_a_position_frozen_under_force_in_disengage_is_implausible_within_its_ti
     # no closed-loop force on the distrusted reading, motor off
     assert all(o.shift_force_request_n == 0.0 for o in after[1:])
     assert all(o.motor_mode is MotorMode.OFF for o in after)
+
+
+def _run_freezing_during_disengage(
+    core: TcuCore, toy: ToyPlant, freeze_when: Callable[[ToyPlant], bool], seconds: float = 0.3
+) -> tuple[list[TcuOutputs], int, float]:
+    """As ``_run_reporting_force``, with the position reading frozen (velocity 0) from the
+    first DISENGAGE cycle in which ``freeze_when(toy)`` holds; returns the outputs, that
+    cycle's index and the frozen reading (m)."""
+    history: list[TcuOutputs] = []
+    force_n = 0.0
+    frozen_m: float | None = None
+    frozen_at = 0
+    for i in range(round(seconds / 0.001)):
+        inputs = dataclasses.replace(toy.inputs(), shift_force_actual_n=force_n)
+        if frozen_m is None and core.phase is P.DISENGAGE and freeze_when(toy):
+            frozen_m, frozen_at = toy.x_m, i
+        if frozen_m is not None:
+            inputs = dataclasses.replace(
+                inputs, sleeve_position_m=frozen_m, sleeve_velocity_m_s=0.0
+            )
+        out = core.step(inputs, 0.001)
+        commanded_n = out.shift_force_request_n if out.shift_actuator_enable else 0.0
+        force_n += (commanded_n - force_n) * (1.0 - math.exp(-0.001 / 0.003))
+        history.append(out)
+        toy.step(out, 0.001)
+    assert frozen_m is not None, "the reading was never frozen"
+    return history, frozen_at, frozen_m
+
+
+def _detection_delay(history: list[TcuOutputs], frozen_at: int) -> int:
+    return (
+        next(i for i, o in enumerate(history) if o.fault_code is FaultCode.POSITION_IMPLAUSIBLE)
+        - frozen_at
+    )
+
+
+def test_a_reading_frozen_just_outside_the_neutral_window_is_implausible_at_once() -> None:
+    # there the disengagement's loop pushes only about 20 N towards neutral: still enough to
+    # move a free sleeve, so a reading that stands still under it is frozen
+    core, toy = started()
+    toy.shift_request = ShiftRequest.GEAR_2
+    window_m = core.config.geometry.neutral_window_m
+    history, frozen_at, _ = _run_freezing_during_disengage(
+        core, toy, lambda t: abs(t.x_m) < 1.2 * window_m
+    )
+    frozen_force_n = abs(history[frozen_at + 1].shift_force_request_n)
+    assert core.config.sequencer.frozen_position_free_force_min_n <= frozen_force_n < 30.0
+    # the force reverses behind the actuator's lag, then the free impulse at that force
+    free_n_s = core.config.sequencer.frozen_position_impulse_free_n_s
+    assert _detection_delay(history, frozen_at) <= 5 + math.ceil(free_n_s / frozen_force_n / 0.001)
+    assert history[-1].phase in (P.SAFE_NEUTRAL, P.FAULT_LATCHED)
+
+
+def test_a_reading_frozen_among_the_teeth_after_the_sleeve_broke_away_counts_as_free() -> None:
+    # leaving gear 1 the sleeve has been measured moving towards neutral: where the reading
+    # freezes, still beyond first contact, nothing on its way out holds it any more
+    core, toy = started()
+    toy.shift_request = ShiftRequest.GEAR_2
+    g = core.config.geometry
+    seq = core.config.sequencer
+    history, frozen_at, frozen_m = _run_freezing_during_disengage(
+        core, toy, lambda t: abs(t.x_m) < 2.0 * g.first_contact_m
+    )
+    assert abs(frozen_m) > g.first_contact_m
+    pushing_n = abs(history[frozen_at + 1].shift_force_request_n)
+    # the end-stop impulse would take longer than the reading takes to get there
+    assert seq.frozen_position_impulse_end_stop_n_s / pushing_n > 0.02
+    assert _detection_delay(history, frozen_at) <= 5 + math.ceil(
+        seq.frozen_position_impulse_free_n_s / pushing_n / 0.001
+    )
 
 
 def test_held_position_values_without_new_frames_are_not_taken_for_a_frozen_sensor() -> None:

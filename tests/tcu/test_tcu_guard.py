@@ -38,6 +38,21 @@ def test_engagement_force_needs_a_small_speed_difference() -> None:
     assert guard.limited_count == 3
 
 
+def test_a_motor_speed_held_from_lost_frames_leaves_the_speed_difference_unknown() -> None:
+    guard = OutputGuard(TcuConfig())
+    age_max_s = TcuConfig().guard.motor_speed_age_max_s
+    # INV_Status every 5 ms, one frame lost: the synchronised reading still counts
+    fresh = check(guard, force_n=200.0, motor_speed_age_s=age_max_s)
+    assert fresh.shift_force_request_n == 200.0 and not fresh.limited
+    # more lost: the motor may have left the held value (a tooth-butt pulse turns it)
+    for age_s in (age_max_s + 0.001, 0.05, math.inf, math.nan):
+        stale = check(guard, force_n=200.0, motor_speed_age_s=age_s)
+        assert stale.shift_force_request_n == 0.0 and stale.limited
+    # leaving a gear or already engaged needs no speed difference
+    leaving = check(guard, phase=P.DISENGAGE, x=-0.006, force_n=300.0, motor_speed_age_s=0.05)
+    assert leaving.shift_force_request_n == 300.0
+
+
 def test_force_allowed_when_disengaging_or_already_engaged() -> None:
     guard = OutputGuard(TcuConfig())
     # leaving gear 1 towards neutral pushes in the gear-2 direction: allowed before neutral
@@ -131,20 +146,24 @@ def test_leaving_a_gear_a_force_towards_it_may_only_brake_the_sleeve_never_send_
     config = TcuConfig()
     guard = OutputGuard(config)
     per_m_s = config.guard.sleeve_mass_kg / (0.001 + config.sequencer.actuator_lag_s)
+    margin_m_s = config.guard.brake_speed_margin_m_s
     # DISENGAGE out of gear 2 (dw(gear 2) = 50 rad/s): the sleeve moves towards gear 1 at
-    # 0.5 m/s 4 mm out; the loop brakes with 300 N towards gear 2
+    # 0.5 m/s 4 mm out; the loop brakes with 300 N towards gear 2: it may take the sleeve
+    # down to the margin's speed, not to rest (the velocity is a cycle old)
     out = check(
         guard, phase=P.DISENGAGE, x=0.004, velocity_m_s=-0.5, force_n=300.0, speeds=UNSYNCED
     )
-    assert out.limited and out.shift_force_request_n == pytest.approx(0.5 * per_m_s)
+    assert out.limited
+    assert out.shift_force_request_n == pytest.approx((0.5 - margin_m_s) * per_m_s)
     assert 0.0 < out.shift_force_request_n < 300.0
     # a braking force within the limit passes unchanged
     within = check(
         guard, phase=P.DISENGAGE, x=0.004, velocity_m_s=-0.5, force_n=50.0, speeds=UNSYNCED
     )
     assert within.shift_force_request_n == 50.0 and not within.limited
-    # at rest or moving towards that gear there is nothing to brake: no force towards it
-    for velocity_m_s in (0.0, 0.1, math.nan):
+    # at rest, slower than the margin away from it, or moving towards that gear there is
+    # nothing to brake: no force towards it
+    for velocity_m_s in (0.0, -0.5 * margin_m_s, -margin_m_s, 0.1, math.nan):
         pushed = check(
             guard,
             phase=P.DISENGAGE,
@@ -159,6 +178,29 @@ def test_leaving_a_gear_a_force_towards_it_may_only_brake_the_sleeve_never_send_
         guard, phase=P.ENGAGE, x=0.004, velocity_m_s=-0.5, force_n=300.0, speeds=UNSYNCED
     )
     assert engaging.shift_force_request_n == 0.0
+
+
+def test_in_safe_neutral_no_braking_into_a_bounce_off_the_other_rings() -> None:
+    config = TcuConfig()
+    guard = OutputGuard(config)
+    reach_s = 0.001 + config.sequencer.actuator_lag_s
+    x_m = 0.0006  # crossed neutral towards gear 2; gear 1 unsynchronised (SYNCED: -25 rad/s)
+    # slow: short of gear 2's first contact within the cycle and the lag, braked (a push
+    # towards gear 1 from the other side of neutral)
+    slow_m_s = 0.9 * (config.geometry.first_contact_m - x_m) / reach_s
+    braked = check(
+        guard, phase=P.SAFE_NEUTRAL, x=x_m, velocity_m_s=slow_m_s, force_n=-20.0, speeds=SYNCED
+    )
+    assert braked.shift_force_request_n == -20.0
+    # fast: gear 2's rings turn it round within the lag, and a lagging force towards gear 1
+    # would drive it into gear 1's synchronizer: nothing
+    bouncing = check(
+        guard, phase=P.SAFE_NEUTRAL, x=x_m, velocity_m_s=0.5, force_n=-20.0, speeds=SYNCED
+    )
+    assert bouncing.shift_force_request_n == 0.0 and bouncing.limited
+    # in DISENGAGE braking from the other side is the disengagement's own job
+    leaving = check(guard, phase=P.DISENGAGE, x=x_m, velocity_m_s=0.5, force_n=-20.0, speeds=SYNCED)
+    assert leaving.shift_force_request_n == -20.0
 
 
 def test_engagement_needs_the_predicted_speed_difference_within_the_limit_too() -> None:

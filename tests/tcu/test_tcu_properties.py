@@ -74,7 +74,7 @@ class InvariantChecker:
             along = inputs.sleeve_position_m * direction
             # leaving that gear in DISENGAGE, a force towards it may brake the measured
             # motion away from it, as far as that cannot reverse it (guard rule 2)
-            away_m_s = -inputs.sleeve_velocity_m_s * direction
+            away_m_s = -inputs.sleeve_velocity_m_s * direction - CONFIG.guard.brake_speed_margin_m_s
             brake_max_n = (
                 CONFIG.guard.sleeve_mass_kg
                 * away_m_s
@@ -88,6 +88,14 @@ class InvariantChecker:
                 assert abs(dw) <= CONFIG.guard.engage_speed_difference_max_rad_s
         # 2. torque within the phase's limit, mode consistent with the phase
         limit = TORQUE_LIMIT[out.phase]
+        # the tooth-butt pulse: in ENGAGE with no shift force, short of the engaged position
+        # (the guard's rule 3)
+        if (
+            out.phase is P.ENGAGE
+            and force == 0.0
+            and abs(inputs.sleeve_position_m) < G.engaged_threshold_m
+        ):
+            limit = CONFIG.tooth_butt.torque_nm
         assert abs(out.motor_torque_request_nm) <= limit + 1e-9
         if limit == 0.0:
             assert out.motor_mode is MotorMode.OFF
