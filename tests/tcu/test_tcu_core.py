@@ -449,9 +449,9 @@ def test_a_reading_frozen_just_outside_the_neutral_window_is_implausible_at_once
     assert history[-1].phase in (P.SAFE_NEUTRAL, P.FAULT_LATCHED)
 
 
-def test_a_reading_frozen_among_the_teeth_after_the_sleeve_broke_away_counts_as_free() -> None:
+def test_a_reading_frozen_beyond_first_contact_after_the_sleeve_broke_away_counts_as_free() -> None:
     # leaving gear 1 the sleeve has been measured moving towards neutral: where the reading
-    # freezes, still beyond first contact, nothing on its way out holds it any more
+    # freezes, beyond first contact but short of the ring teeth, nothing on its way out holds it
     core, toy = started()
     toy.shift_request = ShiftRequest.GEAR_2
     g = core.config.geometry
