@@ -181,7 +181,9 @@ class SequencerConfig(_Section):
 
     SECTION: ClassVar[str] = "sequencer"
     torque_reduction_budget_s: float = _num(0.3, 0.001, 10.0, "s")
-    disengage_budget_s: float = _num(0.2, 0.001, 10.0, "s")
+    # a healthy disengagement may stall among the ring teeth for 100 ms under the loop's push
+    # and take 80 ms more to settle at neutral after breaking free (healthy soak, spring)
+    disengage_budget_s: float = _num(0.3, 0.001, 10.0, "s")
     speed_sync_budget_s: float = _num(1.0, 0.001, 10.0, "s")
     engage_budget_s: float = _num(0.8, 0.001, 10.0, "s")
     torque_restore_budget_s: float = _num(0.5, 0.001, 10.0, "s")
