@@ -25,6 +25,11 @@ HELP = (
 )
 
 
+# the last request leaves the run this long to complete its shift (a healthy shift takes up
+# to about 1.4 s from its request to IN_GEAR, a 2->1 with the cone synchronizer at speed)
+SHIFT_ROOM_S = 1.5
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--downshift", action="store_true", help="shift 2->1 instead of 1->2")
     parser.add_argument(
@@ -60,7 +65,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         metavar="S",
-        help="request a shift every S seconds, alternating gears (default: one shift at 0.1 s)",
+        help="request a shift every S seconds from 0.1 s, alternating gears, while the run "
+        f"has {SHIFT_ROOM_S:g} s left to complete it (default: one shift at 0.1 s)",
     )
     parser.add_argument("--log", type=Path, help="write the bus traffic as a candump -L log")
     parser.add_argument("--plot", type=Path, help="write a PNG of the shift (like Fig. 12)")
@@ -81,10 +87,15 @@ def _scenario(args: argparse.Namespace) -> CosimScenario:
         gear = base.shifts[0].gear
         events = []
         at_s = base.shifts[0].at_s
-        while at_s < duration_s:
+        while at_s <= duration_s - SHIFT_ROOM_S + 1e-9:
             events.append(ShiftEvent(round(at_s, 6), gear))
             gear = 1 if gear == 2 else 2
             at_s += args.shift_every
+        if not events:
+            raise UserError(
+                f"--shift-every needs --duration of at least {at_s + SHIFT_ROOM_S:g} s (a shift "
+                f"at {at_s:g} s and {SHIFT_ROOM_S:g} s to complete it), got {duration_s:g}"
+            )
         shifts = tuple(events)
     return CosimScenario(
         synchronizer=base.synchronizer,

@@ -218,6 +218,14 @@ class SequencerConfig(_Section):
     # the ring teeth can (measured: 100 ms under 200 N, spring synchronizer)
     frozen_position_breakaway_speed_m_s: float = _num(0.1, 0.0, 10.0, "m/s")
     frozen_position_breakaway_free_m: float = _num(0.0032, 0.0, 0.03, "m")
+    # a reading that comes to rest in one frame from faster than dead_stop_speed, having
+    # moved more than dead_stop_travel of the distance its previous velocity covers in the
+    # frame (+ position_step_jitter_s), stopped without slowing down: a sensor freezing on a
+    # moving sleeve. A real sleeve stopped by teeth slows within the frame (measured in the
+    # healthy soak: at most 0.40 of that distance, 0.5 with constant deceleration over 1 ms
+    # and no jitter); the still episode that starts there is judged with the free impulse
+    frozen_position_dead_stop_speed_m_s: float = _num(0.2, 0.0, 10.0, "m/s")
+    frozen_position_dead_stop_travel: float = _num(0.5, 0.0, 10.0, "")
     # SAC_Status reporting more force than was commanded, or force the other way, shows an
     # older state than the commands (frames delayed) or an actuator pushing on its own: its
     # position is not trusted. Model: the commanded force through a first-order lag of

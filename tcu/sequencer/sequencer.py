@@ -110,6 +110,8 @@ class Sequencer:
         self.transient_left_s = 0.0
         self.shift_count = 0
         self.pending_request = ShiftRequest.NONE
+        # a request made during a shift, started once that shift ends in gear
+        self.deferred_request = ShiftRequest.NONE
         self.sync_hold_s = 0.0
         self.engaged_hold_s = 0.0
         self.neutral_hold_s = 0.0
@@ -120,6 +122,10 @@ class Sequencer:
         self.frozen_frames = 0
         self._frozen_reference_m: float | None = None
         self.sleeve_broke_away = False
+        # the still episode began with a reading that stopped without slowing down
+        self.frozen_after_dead_stop = False
+        self._frozen_last_reading: tuple[float, float] | None = None
+        self._frozen_since_reading_s = 0.0
         # modelled actuator force (see _more_force_than_commanded) and its recent values
         self.force_model_n = 0.0
         self._force_history: deque[tuple[float, float]] = deque()
@@ -338,6 +344,11 @@ class Sequencer:
         elif phase is P.TORQUE_RESTORE and torque_command_nm == torque_goal_nm:
             events.append((Event.TORQUE_RESTORED, none))
 
+        deferred = self.deferred_request
+        if phase is P.IN_GEAR and deferred is not ShiftRequest.NONE:
+            if self.pending_request is ShiftRequest.NONE:
+                self.pending_request = deferred
+            self.deferred_request = ShiftRequest.NONE
         request = self.pending_request
         # a request made during start-up is held until INIT knows the gear
         if request is not ShiftRequest.NONE and phase is not P.INIT:
@@ -346,7 +357,9 @@ class Sequencer:
                 phase in _SHIFTING and requested is self.target_gear
             )
             if already:
+                # asking again for the gear being shifted to withdraws a deferred request
                 self.pending_request = ShiftRequest.NONE
+                self.deferred_request = ShiftRequest.NONE
             else:
                 acceptable = (
                     all_valid
@@ -572,7 +585,9 @@ class Sequencer:
         if self.phase not in _FREE_MOVE_PHASES or not valid.actuator or self.position_distrusted:
             self._frozen_reference_m = None
             self.frozen_impulse_n_s = 0.0
+            self._frozen_last_reading = None
             return False
+        self._frozen_since_reading_s += dt_s
         if not inputs.actuator_age_s < dt_s:
             return False  # no new reading this cycle: neither evidence nor counter-evidence
         x = inputs.sleeve_position_m
@@ -580,12 +595,16 @@ class Sequencer:
             self.sleeve_broke_away = True
         reference = self._frozen_reference_m
         still = abs(inputs.sleeve_velocity_m_s) <= cfg.frozen_position_velocity_max_m_s
+        dead_stop = still and self._stopped_without_slowing(x)
+        self._frozen_last_reading = (x, inputs.sleeve_velocity_m_s)
+        self._frozen_since_reading_s = 0.0
         if (
             reference is None
             or not abs(x - reference) <= cfg.frozen_position_tolerance_m
             or not still
         ):
             self._frozen_reference_m = x if still else None
+            self.frozen_after_dead_stop = dead_stop
             self.frozen_impulse_n_s = 0.0
             self.frozen_frames = 0
             return False
@@ -598,10 +617,14 @@ class Sequencer:
         # among the teeth (a wound guide ring's flanks) and at the end stop breaking away
         # takes a firm push and longer, unless the sleeve has already left them
         towards_neutral = force_command_n * x < 0.0
-        free = short_of_contact or (
-            self.sleeve_broke_away
-            and towards_neutral
-            and abs(x) < cfg.frozen_position_breakaway_free_m
+        free = (
+            short_of_contact
+            or self.frozen_after_dead_stop
+            or (
+                self.sleeve_broke_away
+                and towards_neutral
+                and abs(x) < cfg.frozen_position_breakaway_free_m
+            )
         )
         force_min_n = (
             cfg.frozen_position_free_force_min_n if free else cfg.frozen_position_force_min_n
@@ -615,6 +638,24 @@ class Sequencer:
             else cfg.frozen_position_impulse_end_stop_n_s
         )
         return self.frozen_frames >= 2 and self.frozen_impulse_n_s >= needed_n_s
+
+    def _stopped_without_slowing(self, x_m: float) -> bool:
+        """True when the previous fresh reading moved faster than
+        ``frozen_position_dead_stop_speed_m_s`` and this one, at rest, still lies more than
+        ``frozen_position_dead_stop_travel`` of that velocity's travel over the time between
+        them (+ ``position_step_jitter_s``) further on: a sleeve stopped by teeth slows
+        within the frame, a sensor freezing on a moving sleeve shows it at full speed to the
+        end."""
+        cfg = self.config.sequencer
+        last = self._frozen_last_reading
+        if last is None:
+            return False
+        x0_m, v0_m_s = last
+        if not abs(v0_m_s) > cfg.frozen_position_dead_stop_speed_m_s:
+            return False
+        span_s = self._frozen_since_reading_s + cfg.position_step_jitter_s
+        travelled_m = (x_m - x0_m) * math.copysign(1.0, v0_m_s)
+        return travelled_m > cfg.frozen_position_dead_stop_travel * abs(v0_m_s) * span_s
 
     def _more_force_than_commanded(
         self, inputs: TcuInputs, valid: Validity, force_command_n: float, dt_s: float
@@ -756,6 +797,9 @@ class Sequencer:
         if action is Action.REJECT:
             self.show_transient(FaultCode.SHIFT_REJECTED)
             return next_phase
+        if action is Action.DEFER:
+            self.deferred_request = self.pending_request
+            return next_phase
         if action is Action.RETRY_ENGAGE:
             if self.retries_left > 0:
                 self.retries_left -= 1
@@ -808,7 +852,11 @@ class Sequencer:
         self.butt_resolving_s = None
         self._coupled_pulses = 0
         self.sleeve_broke_away = False
+        self.frozen_after_dead_stop = False
         self._restart_stall_watch()
+        if phase not in _SHIFTING and phase is not P.IN_GEAR:
+            # a shift that ends out of gear ends the requests made during it too
+            self.deferred_request = ShiftRequest.NONE
         if phase is P.INIT:
             self.engaged_gear = Gear.UNKNOWN
             self.target_gear = Gear.NEUTRAL

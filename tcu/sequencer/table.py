@@ -53,6 +53,7 @@ class Action(Enum):
     BEGIN_SHIFT = auto()  # old gear := engaged gear, target := requested gear
     BEGIN_SHIFT_FROM_NEUTRAL = auto()  # old gear := neutral, target := requested gear
     REJECT = auto()  # show SHIFT_REJECTED (not latching), drop the request
+    DEFER = auto()  # hold the request until the shift in progress ends in gear
     RETRY_ENGAGE = auto()
     ABORT_TO_OLD_GEAR = auto()
     MARK_ENGAGED = auto()  # the target gear is mechanically engaged
@@ -75,6 +76,7 @@ class Reaction:
 IGNORE = Reaction()
 STAY_LATCH = Reaction(fault_from_event=True)
 REJECT = Reaction(action=Action.REJECT)
+DEFER = Reaction(action=Action.DEFER)
 
 P = ShiftPhase
 E = Event
@@ -87,6 +89,8 @@ def _to_safe_neutral(fault: FaultCode | None = None) -> Reaction:
 
 
 _SHIFT_REJECTS: dict[Event, Reaction] = {E.SHIFT_REQUESTED: REJECT, E.SHIFT_REQUEST_INVALID: REJECT}
+# a gear the vehicle asks for during a shift is its next shift, not a refused one
+_SHIFT_DEFERS: dict[Event, Reaction] = {E.SHIFT_REQUESTED: DEFER, E.SHIFT_REQUEST_INVALID: REJECT}
 
 REACTIONS: dict[ShiftPhase, dict[Event, Reaction]] = {
     P.INIT: {
@@ -122,7 +126,7 @@ REACTIONS: dict[ShiftPhase, dict[Event, Reaction]] = {
             P.TORQUE_RESTORE, A.ABORT_TO_OLD_GEAR, F.INVERTER_REPORTED_FAULT
         ),
         E.PLAUSIBILITY_FAILED: _to_safe_neutral(),
-        **_SHIFT_REJECTS,
+        **_SHIFT_DEFERS,
     },
     P.DISENGAGE: {
         E.NEUTRAL_REACHED: Reaction(P.SPEED_SYNC),
@@ -133,7 +137,7 @@ REACTIONS: dict[ShiftPhase, dict[Event, Reaction]] = {
         E.ACTUATOR_FAULT: _to_safe_neutral(F.ACTUATOR_REPORTED_FAULT),
         E.INVERTER_FAULT: _to_safe_neutral(F.INVERTER_REPORTED_FAULT),
         E.PLAUSIBILITY_FAILED: _to_safe_neutral(),
-        **_SHIFT_REJECTS,
+        **_SHIFT_DEFERS,
     },
     P.SPEED_SYNC: {
         E.SPEED_SYNCED: Reaction(P.ENGAGE),
@@ -144,7 +148,7 @@ REACTIONS: dict[ShiftPhase, dict[Event, Reaction]] = {
         E.ACTUATOR_FAULT: _to_safe_neutral(F.ACTUATOR_REPORTED_FAULT),
         E.INVERTER_FAULT: _to_safe_neutral(F.INVERTER_REPORTED_FAULT),
         E.PLAUSIBILITY_FAILED: _to_safe_neutral(),
-        **_SHIFT_REJECTS,
+        **_SHIFT_DEFERS,
     },
     P.ENGAGE: {
         E.ENGAGED: Reaction(P.TORQUE_RESTORE, A.MARK_ENGAGED),
@@ -160,7 +164,7 @@ REACTIONS: dict[ShiftPhase, dict[Event, Reaction]] = {
         E.ACTUATOR_FAULT: _to_safe_neutral(F.ACTUATOR_REPORTED_FAULT),
         E.INVERTER_FAULT: _to_safe_neutral(F.INVERTER_REPORTED_FAULT),
         E.PLAUSIBILITY_FAILED: _to_safe_neutral(),
-        **_SHIFT_REJECTS,
+        **_SHIFT_DEFERS,
     },
     P.TORQUE_RESTORE: {
         E.TORQUE_RESTORED: Reaction(P.IN_GEAR, A.COMPLETE_SHIFT),
@@ -171,7 +175,7 @@ REACTIONS: dict[ShiftPhase, dict[Event, Reaction]] = {
         E.ACTUATOR_FAULT: Reaction(P.IN_GEAR, A.COMPLETE_SHIFT, F.ACTUATOR_REPORTED_FAULT),
         E.INVERTER_FAULT: Reaction(P.IN_GEAR, A.COMPLETE_SHIFT, F.INVERTER_REPORTED_FAULT),
         E.PLAUSIBILITY_FAILED: _to_safe_neutral(),
-        **_SHIFT_REJECTS,
+        **_SHIFT_DEFERS,
     },
     P.SAFE_NEUTRAL: {
         E.NEUTRAL_REACHED: Reaction(action=A.HOLD_NEUTRAL),

@@ -22,19 +22,10 @@ DOWNSHIFT = CosimScenario(
     shifts=(ShiftEvent(0.1, 1),),
     duration_s=0.6,
 )
-# frozen among the ring teeth (about 3.8-4 mm out), where a healthy sleeve that has broken
-# away can also stall under the loop's push for 100 ms: judged with the end-stop impulse,
-# found too late (docs/faults.md, Known hazards)
-AMONG_THE_TEETH_S = (0.14, 0.145)
-ONSETS_S = tuple(
-    pytest.param(
-        onset_s,
-        marks=pytest.mark.xfail(strict=True, reason="known hazard: frozen among the ring teeth"),
-    )
-    if onset_s in AMONG_THE_TEETH_S
-    else onset_s
-    for onset_s in (round(0.12 + 0.005 * i, 3) for i in range(17))
-)
+# among the ring teeth (about 3.8-5.4 mm out, onsets 0.14 and 0.145 s) a healthy sleeve that
+# has broken away can also stall under the loop's push for 100 ms; there the freeze is told
+# from a stall by the reading that stopped without slowing down (a dead stop)
+ONSETS_S = tuple(round(0.12 + 0.005 * i, 3) for i in range(17))
 
 
 @pytest.mark.parametrize("onset_s", ONSETS_S)

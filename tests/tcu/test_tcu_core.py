@@ -11,6 +11,7 @@ from tcu_toy_plant import ToyPlant, run
 
 from tcu.config import SequencerConfig, SpeedSyncConfig, StrategyConfig, TcuConfig
 from tcu.core import TcuCore
+from tcu.sequencer import Event, Sequencer
 from tcu.types import (
     ActuatorState,
     FaultCode,
@@ -219,17 +220,42 @@ def test_manual_request_and_requests_for_the_current_gear() -> None:
     assert phases(run(core, toy, 0.05)) == [P.IN_GEAR]
 
 
-def test_request_during_a_shift_is_rejected_and_shown_briefly() -> None:
+def test_a_gear_requested_during_a_shift_is_shifted_to_once_that_shift_ends_in_gear() -> None:
     core, toy = started()
     toy.shift_request = ShiftRequest.GEAR_2
     history = run(core, toy, 0.06)
     assert history[-1].phase is P.DISENGAGE
-    core.request_shift(1)
+    toy.shift_request = ShiftRequest.GEAR_1  # the vehicle changes its mind mid-shift
     out = core.step(toy.inputs(), 0.001)
-    assert out.fault_code is FaultCode.SHIFT_REJECTED and out.phase is P.DISENGAGE
-    history = run(core, toy, 1.0)
-    assert history[-1].phase is P.IN_GEAR and toy.engaged == 2  # the shift went on
-    assert history[-1].fault_code is FaultCode.NONE  # not latching
+    assert out.phase is P.DISENGAGE and out.fault_code is FaultCode.NONE  # not refused
+    history = run(core, toy, 2.0)
+    assert phases(history) == [P.DISENGAGE, *FULL_SHIFT[3:], *FULL_SHIFT[1:]]
+    assert toy.engaged == 1 and history[-1].shift_count == 2
+    assert history[-1].fault_code is FaultCode.NONE
+
+
+def test_asking_again_for_the_gear_being_shifted_to_withdraws_a_deferred_request() -> None:
+    core, toy = started()
+    toy.shift_request = ShiftRequest.GEAR_2
+    run(core, toy, 0.06)
+    toy.shift_request = ShiftRequest.GEAR_1
+    run(core, toy, 0.01)
+    toy.shift_request = ShiftRequest.GEAR_2
+    history = run(core, toy, 2.0)
+    assert history[-1].phase is P.IN_GEAR and toy.engaged == 2
+    assert history[-1].shift_count == 1
+
+
+def test_a_deferred_request_ends_with_a_shift_that_ends_out_of_gear() -> None:
+    core, toy = started()
+    toy.shift_request = ShiftRequest.GEAR_2
+    run(core, toy, 0.06)
+    core.request_shift(1)
+    core.step(toy.inputs(), 0.001)
+    assert core.sequencer.deferred_request is ShiftRequest.GEAR_1
+    core.sequencer.apply(Event.PLAUSIBILITY_FAILED, FaultCode.POSITION_IMPLAUSIBLE)
+    assert core.phase is P.SAFE_NEUTRAL
+    assert core.sequencer.deferred_request is ShiftRequest.NONE
 
 
 def test_request_with_an_invalid_input_is_rejected() -> None:
@@ -585,3 +611,35 @@ def test_no_closed_loop_force_on_a_position_older_than_its_age_limit() -> None:
     assert fresh.phase is P.DISENGAGE and fresh.shift_force_request_n != 0.0
     old = core.step(dataclasses.replace(toy.inputs(), actuator_age_s=max_age_s + 0.001), 0.001)
     assert old.phase is P.DISENGAGE and old.shift_force_request_n == 0.0
+
+
+@pytest.mark.parametrize(
+    ("travelled_m", "dead_stop"),
+    [
+        (0.00050, True),  # a full frame at 0.5 m/s, then at rest: a frozen sensor
+        (0.00040, True),
+        (0.00025, False),  # constant deceleration to rest over the frame
+        (0.00012, False),  # stopped early in the frame by teeth
+        (-0.00050, False),  # the other way: not a stop of this motion
+    ],
+)
+def test_a_reading_that_comes_to_rest_without_slowing_down_is_a_dead_stop(
+    travelled_m: float, dead_stop: bool
+) -> None:
+    seq = core_sequencer()
+    x0_m, v0_m_s = -0.0065, 0.5  # leaving gear 1 towards neutral
+    seq._frozen_last_reading = (x0_m, v0_m_s)
+    seq._frozen_since_reading_s = 0.001
+    assert seq._stopped_without_slowing(x0_m + travelled_m) is dead_stop
+
+
+def test_a_slow_sleeve_coming_to_rest_is_never_a_dead_stop() -> None:
+    seq = core_sequencer()
+    v0_m_s = 0.9 * seq.config.sequencer.frozen_position_dead_stop_speed_m_s
+    seq._frozen_last_reading = (-0.0065, v0_m_s)
+    seq._frozen_since_reading_s = 0.001
+    assert not seq._stopped_without_slowing(-0.0065 + v0_m_s * 0.001)
+
+
+def core_sequencer() -> Sequencer:
+    return TcuCore().sequencer

@@ -67,6 +67,8 @@ def test_every_phase_and_event_reacts_as_the_table_says(phase: ShiftPhase, event
         assert seq.retries_left == 0 and seq.target_gear is Gear.GEAR_2
     if event in (Event.SHIFT_REQUESTED, Event.SHIFT_REQUEST_INVALID):
         assert seq.pending_request is ShiftRequest.NONE
+    deferred = reaction.action is Action.DEFER
+    assert seq.deferred_request is (ShiftRequest.GEAR_2 if deferred else ShiftRequest.NONE)
 
 
 def test_table_covers_every_phase() -> None:
