@@ -151,6 +151,14 @@ def evaluate_jerk(
     return t, a_f, jerk
 
 
+def first_engaged_s(trace: ShiftTrace, target_gear: int, config: MetricConfig) -> float | None:
+    """When the sleeve first reaches ``target_gear``'s engaged position in the trace."""
+    sign = 1.0 if target_gear == 2 else -1.0
+    u = sign * np.asarray(trace.sleeve_position_m, dtype=float)
+    engaged = np.flatnonzero(u >= config.engaged_position_m)
+    return float(trace.time_s[int(engaged[0])]) if engaged.size else None
+
+
 def compute_metrics(
     trace: ShiftTrace, target_gear: int, config: MetricConfig | None = None
 ) -> ShiftMetrics:

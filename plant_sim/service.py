@@ -50,7 +50,7 @@ from can_io.service_support import override_buses, read_toml, stamped, stop_on_s
 from can_io.trafficlog import TrafficLog
 from plant_sim.driver import metric_config
 from plant_sim.faults import PlantFaultInjector
-from plant_sim.metrics import ShiftMetrics, compute_metrics
+from plant_sim.metrics import ShiftMetrics, compute_metrics, first_engaged_s
 from plant_sim.nodes import PLAYABLE_NODES, DriveScenario, PlantNodes, ShiftEvent
 from plant_sim.params import ParameterError, PlantParams, load_params
 from plant_sim.plant import Plant
@@ -403,6 +403,7 @@ class PlantService:
         events = list(self.config.scenario.shifts)
         results: list[ShiftResult] = []
         end_of_run = recorder.rows[-1].time_s
+        config = metric_config(self.config.params)
         for index, event in enumerate(events):
             if event.at_s > end_of_run:
                 break
@@ -410,7 +411,15 @@ class PlantService:
             trace = recorder.trace(event.at_s, end_s)
             if len(trace.time_s) < 10:
                 continue
-            metrics = compute_metrics(trace, event.gear, metric_config(self.config.params))
+            metrics = compute_metrics(trace, event.gear, config)
+            if not metrics.engaged and index + 1 < len(events):
+                # the TCU defers a request made during a shift: this one may engage after the
+                # next request, before the one after it
+                later_s = events[index + 2].at_s if index + 2 < len(events) else end_of_run
+                engaged_s = first_engaged_s(recorder.trace(event.at_s, later_s), event.gear, config)
+                if engaged_s is not None:
+                    end_s = min(later_s, engaged_s + config.engagement_post_s)
+                    metrics = compute_metrics(recorder.trace(event.at_s, end_s), event.gear, config)
             results.append(ShiftResult(event.at_s, event.gear, metrics))
         return results
 

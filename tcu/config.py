@@ -347,7 +347,11 @@ class ToothButtConfig(_Section):
     the engagement strategy pushes again from the measured state and the ENGAGE budget starts
     anew. A pulse that has not changed dw by
     ``probe_speed_change_min_rad_s`` within ``probe_s`` ends there (the dog gear is coupled to
-    the wheels); after two such pulses in a row (both senses) no more. At most ``attempts`` per
+    the wheels); after two such pulses in a row (both senses) no more. A butt found with a
+    speed difference of at least ``through_slip_min_rad_s`` left in the target's sense is a
+    ring the synchronizer cannot index (on a downshift the motor's drag can hold a cone's
+    last slip: the cone's torque and the drag balance): its pulse turns the dog gear the other
+    way, through synchronism. At most ``attempts`` per
     entry of ENGAGE; the budget timeout and its retry follow.
     ``attempts = 0`` turns the resolution off. A push stalled for ``stall_time_s`` under less
     than ``force_min_n`` (a loop near its target creeping against friction in the dog slots)
@@ -374,6 +378,10 @@ class ToothButtConfig(_Section):
     probe_s: float = _num(0.02, 0.0, 0.5, "s")
     probe_speed_change_min_rad_s: float = _num(0.2, 0.0, 100.0, "rad/s")
     torque_nm: float = _num(50.0, 0.0, 500.0, "N·m")
+    # measured in the healthy soak: cones held at their blocking position with 0.31-0.37
+    # rad/s left, butts on the dog teeth within 0.05 of zero or beyond it (twice the DBC's
+    # noise here)
+    through_slip_min_rad_s: float = _num(0.2, 0.0, 100.0, "rad/s")
 
 
 @dataclass(frozen=True, slots=True)

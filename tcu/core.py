@@ -258,7 +258,7 @@ class TcuCore:
                 # full pulse torque until the least residual is reached, then none (never back;
                 # the torque's lag and the 5 ms speed samples carry dw about 2 rad/s further,
                 # which must stay inside the guard's engagement limit)
-                reached = math.copysign(dw, target_rad_s) >= self.residual_min_rad_s
+                reached = dw * math.copysign(1.0, target_rad_s) >= self.residual_min_rad_s
                 self.torque_command_nm = (
                     0.0 if reached else math.copysign(self.butt_torque_nm, target_rad_s)
                 )

@@ -155,6 +155,8 @@ class Sequencer:
         self.stall_s = 0.0
         self.butt_s = 0.0
         self._butt_dw_rad_s = 0.0
+        # the butt being resolved was found with slip left in the target's sense
+        self.butt_through = False
         self.push_boost = False
         # the pulse's probe: dw at its start, whether dw has answered, pulses that did not
         self._pulse_dw_rad_s: float | None = None
@@ -420,8 +422,10 @@ class Sequencer:
     @property
     def butt_reversed(self) -> bool:
         """The current resolution turns the dog gear against the synchronisation target's
-        sense (every second attempt in an ENGAGE: the first way did not free the teeth)."""
-        return (self.config.tooth_butt.attempts - self.butt_attempts_left) % 2 == 0
+        sense: every second attempt in an ENGAGE (the first way did not free the teeth), and
+        any attempt on a butt found with slip left in that sense (through synchronism)."""
+        alternate = (self.config.tooth_butt.attempts - self.butt_attempts_left) % 2 == 0
+        return self.butt_through or alternate
 
     def _tooth_butt(
         self, inputs: TcuInputs, valid: Validity, dt_s: float, force_command_n: float
@@ -492,7 +496,14 @@ class Sequencer:
             self.butt_s = dt_s if abs(dw) <= tb.speed_difference_max_rad_s else 0.0
             return False
         self.butt_s += dt_s
-        return self.butt_s >= tb.stall_time_s - TIME_EPS_S
+        if self.butt_s < tb.stall_time_s - TIME_EPS_S:
+            return False
+        target_rad_s = self.sync_target_rad_s(inputs, valid)
+        self.butt_through = (
+            math.isfinite(target_rad_s)
+            and dw * math.copysign(1.0, target_rad_s) >= tb.through_slip_min_rad_s
+        )
+        return True
 
     def _sync_lost(self, inputs: TcuInputs, valid: Validity, dt_s: float) -> bool:
         """True when the target's |dw| has stayed beyond the guard's engagement limit for
