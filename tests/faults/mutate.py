@@ -40,8 +40,14 @@ MUTANTS = (
     Mutant(
         "tooth_butt_never_detected",
         "tcu/sequencer/sequencer.py",
-        "return self.butt_s >= tb.stall_time_s - TIME_EPS_S",
-        "return False",
+        "if self.butt_s < tb.stall_time_s - TIME_EPS_S:",
+        "if True:",
+    ),
+    Mutant(
+        "tooth_butt_never_pulsed_through_synchronism",
+        "tcu/sequencer/sequencer.py",
+        "return self.butt_through or alternate",
+        "return alternate",
     ),
     Mutant(
         "tooth_butt_weak_push_never_boosted",
@@ -54,6 +60,13 @@ MUTANTS = (
         "tcu/core.py",
         "0.0 if reached else math.copysign(self.butt_torque_nm, target_rad_s)",
         "0.0",
+    ),
+    # ---- requests during a shift (tcu/sequencer/table.py)
+    Mutant(
+        "request_during_a_shift_refused",
+        "tcu/sequencer/table.py",
+        "{E.SHIFT_REQUESTED: DEFER, E.SHIFT_REQUEST_INVALID: REJECT}",
+        "{E.SHIFT_REQUESTED: REJECT, E.SHIFT_REQUEST_INVALID: REJECT}",
     ),
     # ---- leaving the old gear, a lost speed difference (tcu/sequencer/sequencer.py, guard)
     Mutant(
@@ -91,6 +104,12 @@ MUTANTS = (
         "tcu/sequencer/sequencer.py",
         "            self.sleeve_broke_away = True",
         "            pass",
+    ),
+    Mutant(
+        "frozen_dead_stop_never_seen",
+        "tcu/sequencer/sequencer.py",
+        "return travelled_m > cfg.frozen_position_dead_stop_travel * abs(v0_m_s) * span_s",
+        "return False",
     ),
     Mutant(
         "frozen_free_force_counted_as_at_the_end_stop",

@@ -44,6 +44,9 @@ class ToyPlant:
     tooth_butt_turn_rad: float = 0.0
     synchronised_at_contact: bool = False
     butt_locked: bool = False  # the dog gear cannot turn while the teeth butt (dw held at 0)
+    # the speed difference the contact leaves (with ``synchronised_at_contact``): a ring held
+    # with this slip in the target's sense
+    contact_slip_rad_s: float = 0.0
     # Coulomb friction on a sleeve pushed into the dog slots (from 8.5 mm towards either gear)
     slot_friction_n: float = 0.0
     butt_turned_rad: float = 0.0
@@ -121,8 +124,11 @@ class ToyPlant:
             if self.tooth_butt_turn_rad > 0.0 and not self.butt_released and along > 0.000999:
                 first = self.butt_turned_rad == 0.0
                 if (self.synchronised_at_contact and first) or self.butt_locked:
-                    self.motor_speed_rad_s = self.output_speed_rad_s * self.ratio(gear)
-                    dw = 0.0
+                    slip_rad_s = sign * self.contact_slip_rad_s
+                    self.motor_speed_rad_s = (self.output_speed_rad_s + slip_rad_s) * self.ratio(
+                        gear
+                    )
+                    dw = slip_rad_s
                 locked_gear = gear if self.butt_locked else 0
                 self.butt_turned_rad += abs(dw) * dt_s + 1e-12
                 self.butt_released = self.butt_turned_rad >= self.tooth_butt_turn_rad

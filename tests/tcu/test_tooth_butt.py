@@ -20,13 +20,18 @@ def _shift_into_a_butt(
     turn_rad: float = 0.05,
     synchronised: bool = True,
     locked: bool = False,
+    slip_rad_s: float = 0.0,
 ) -> tuple[TcuCore, list[TcuOutputs]]:
     """An upshift whose sleeve meets the teeth at 1 mm; with ``synchronised`` the contact has
-    taken the speed difference away (nothing turns the teeth apart by itself); ``locked``: the
-    dog gear cannot turn at all while they butt."""
+    taken the speed difference away (nothing turns the teeth apart by itself) or left
+    ``slip_rad_s`` in the target's sense; ``locked``: the dog gear cannot turn at all while
+    they butt."""
     core = TcuCore(config)
     toy = ToyPlant(
-        tooth_butt_turn_rad=turn_rad, synchronised_at_contact=synchronised, butt_locked=locked
+        tooth_butt_turn_rad=turn_rad,
+        synchronised_at_contact=synchronised,
+        butt_locked=locked,
+        contact_slip_rad_s=slip_rad_s,
     )
     run(core, toy, 0.05)
     toy.shift_request = ShiftRequest.GEAR_2
@@ -151,3 +156,21 @@ def test_a_push_stalled_under_a_weak_force_goes_on_firmly() -> None:
     assert 0.0 < forces[stall - 5] < config.tooth_butt.force_min_n  # the loop's soft push
     assert min(forces[stall + 5 :]) >= config.tooth_butt.stall_push_force_n
     assert core.sequencer.butt_count == 0  # not a butt
+
+
+def test_a_butt_with_slip_left_in_the_target_sense_is_pulsed_through_synchronism() -> None:
+    # a ring held at its blocking position by a slip the synchronizer cannot remove (a cone
+    # against the motor's drag): the pulse turns the dog gear the other way, through zero
+    core, history = _shift_into_a_butt(turn_rad=0.2, slip_rad_s=0.8)  # held at about 0.6
+    tb = core.config.tooth_butt
+    pulses = _pulses(history)
+    assert pulses and pulses[0][0] == pytest.approx(-tb.torque_nm)  # against gear 2's sense
+    last = history[-1]
+    assert last.phase is P.IN_GEAR and last.current_gear is Gear.GEAR_2
+
+
+def test_a_butt_with_less_slip_than_that_is_pulsed_in_the_target_sense_first() -> None:
+    core, history = _shift_into_a_butt(turn_rad=0.2, slip_rad_s=0.1)
+    pulses = _pulses(history)
+    assert pulses and pulses[0][0] == pytest.approx(core.config.tooth_butt.torque_nm)
+    assert history[-1].phase is P.IN_GEAR and history[-1].current_gear is Gear.GEAR_2
