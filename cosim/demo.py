@@ -25,9 +25,10 @@ HELP = (
 )
 
 
-# the last request leaves the run this long to complete its shift (a healthy shift takes up
-# to about 1.4 s from its request to IN_GEAR, a 2->1 with the cone synchronizer at speed)
-SHIFT_ROOM_S = 1.5
+# the last request leaves the run this long to complete its shift (measured in the 121 s
+# demos: up to 1.5 s from the request to IN_GEAR with the spring synchronizer, 2.1 s with the
+# cone, whose blocking phase at 17 m/s is slow and butts)
+SHIFT_ROOM_S = 2.5
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

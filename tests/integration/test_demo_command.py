@@ -27,14 +27,14 @@ def test_requests_alternate_gears_and_leave_the_last_one_room_to_complete() -> N
 
 
 def test_a_run_too_short_for_any_shift_is_refused_with_the_duration_it_needs() -> None:
-    with pytest.raises(UserError, match=r"--duration of at least 1\.6 s"):
+    with pytest.raises(UserError, match=r"--duration of at least 2\.6 s"):
         demo._scenario(parsed("--duration", "1", "--shift-every", "1"))
 
 
 def test_a_shift_requested_every_second_engages_every_time_and_ends_in_gear(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    code = demo.run(parsed("--duration", "8", "--shift-every", "1", "--json"))
+    code = demo.run(parsed("--duration", "9", "--shift-every", "1", "--json"))
     document = json.loads(capsys.readouterr().out)
     assert code == 0
     assert len(document["shifts"]) == 7
