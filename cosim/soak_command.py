@@ -216,6 +216,17 @@ def run(args: argparse.Namespace) -> int:
             )
         except (ClusterError, OSError) as exc:
             raise UserError(str(exc)) from None
+        except KeyboardInterrupt:
+            ran = done[0]
+            if sys.stderr.isatty() and ran:
+                print(file=sys.stderr)
+            done[0] = 0  # the progress line is ended
+            if store is not None:
+                note = f"{len(store)} episodes kept in {args.results} (the same command resumes)"
+            else:
+                note = f"{ran} episodes run, not kept (--results FILE keeps them)"
+            print(f"tcu soak: interrupted: {note}", file=sys.stderr)
+            raise
         finally:
             if sys.stderr.isatty() and done[0]:
                 print(file=sys.stderr)

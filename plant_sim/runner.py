@@ -94,8 +94,20 @@ def run_each(
     try:
         for future in as_completed(futures):
             on_result(futures[future], future.result())
+    except BaseException:
+        if own:
+            _stop_workers(pool)  # interrupted: a running item is not waited for
+        raise
     finally:
         for future in futures:
             future.cancel()
         if own:
             pool.shutdown(cancel_futures=True)
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Kill the pool's worker processes (the executor has no public way before 3.14)."""
+    processes = getattr(pool, "_processes", None) or {}
+    for process in list(processes.values()):
+        if process.is_alive():
+            process.kill()

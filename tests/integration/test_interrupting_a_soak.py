@@ -1,0 +1,126 @@
+"""Ctrl-C on a terminal and SIGTERM end a parallel `tcu soak` at once: every process gone,
+the episodes that finished kept in the results file, a line saying so, and the same command
+resumes from there."""
+
+from __future__ import annotations
+
+import json
+import os
+import pty
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+TCU = str(Path(sys.executable).with_name("tcu"))
+# generous: the machine may be loaded (bounds hangs, measures nothing)
+STARTUP_LIMIT_S = 180.0
+EXIT_LIMIT_S = 30.0
+
+
+def soak_command(results: Path) -> list[str]:
+    return [TCU, "soak", "--shifts", "400", "--workers", "2", "--results", str(results)]
+
+
+def wait_for_episodes(results: Path, count: int = 1) -> None:
+    deadline = time.monotonic() + STARTUP_LIMIT_S
+    while not (results.exists() and results.read_text().count("\n") >= count):
+        assert time.monotonic() < deadline, "no episode finished"
+        time.sleep(0.2)
+
+
+def processes_running(marker: str) -> list[int]:
+    """PIDs whose command line names ``marker`` (the test's own results file)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if marker in cmdline:
+            found.append(int(entry.name))
+    return found
+
+
+def kept_episodes(results: Path) -> int:
+    lines = results.read_text().splitlines()
+    assert all(json.loads(line) for line in lines)  # every kept line is a whole record
+    return len(lines)
+
+
+def assert_all_gone(marker: str) -> None:
+    deadline = time.monotonic() + EXIT_LIMIT_S
+    while processes_running(marker):
+        assert time.monotonic() < deadline, f"left running: {processes_running(marker)}"
+        time.sleep(0.2)
+
+
+def test_sigterm_stops_every_worker_and_keeps_what_finished(tmp_path: Path) -> None:
+    results = tmp_path / "term.jsonl"
+    process = subprocess.Popen(
+        soak_command(results), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    wait_for_episodes(results)
+    process.send_signal(signal.SIGTERM)
+    _, err = process.communicate(timeout=EXIT_LIMIT_S)
+    assert process.returncode == 143
+    assert_all_gone(str(results))
+    kept = kept_episodes(results)
+    assert f"interrupted: {kept} episodes kept in {results}" in err
+    assert "Traceback" not in err
+
+
+def test_ctrl_c_on_a_terminal_stops_the_soak_and_the_same_command_resumes(
+    tmp_path: Path,
+) -> None:
+    results = tmp_path / "tty.jsonl"
+    pid, fd = pty.fork()
+    if pid == 0:  # the child: the soak on the pseudo-terminal
+        os.execv(TCU, soak_command(results))
+    try:
+        wait_for_episodes(results, 3)
+        os.write(fd, b"\x03")  # Ctrl-C: SIGINT to the terminal's foreground group
+        output = b""
+        deadline = time.monotonic() + EXIT_LIMIT_S
+        while time.monotonic() < deadline:
+            try:
+                chunk = os.read(fd, 4096)
+            except OSError:
+                break
+            if not chunk:
+                break
+            output += chunk
+        _, status = os.waitpid(pid, 0)
+    finally:
+        os.close(fd)
+    assert os.waitstatus_to_exitcode(status) == 130
+    assert_all_gone(str(results))
+    kept = kept_episodes(results)
+    text = output.decode(errors="replace")
+    assert f"interrupted: {kept} episodes kept in {results}" in text
+    assert "Traceback" not in text
+    # the same command, cut short to one episode more: what was kept is taken, not run again
+    # (the two workers may have left a gap or two behind the last kept episode)
+    before = results.read_text()
+    resumed = subprocess.run(
+        [*soak_command(results)[:3], str(4 * (kept + 1)), *soak_command(results)[4:], "--json"],
+        capture_output=True,
+        text=True,
+        timeout=STARTUP_LIMIT_S,
+    )
+    summary = json.loads(resumed.stdout)
+    assert summary["shifts"] == 4 * (kept + 1)
+    assert results.read_text().startswith(before)
+    assert kept_episodes(results) - kept <= 3 < kept + 1
+
+
+@pytest.fixture(autouse=True)
+def _no_strays(tmp_path: Path) -> None:
+    yield  # type: ignore[misc]
+    for pid in processes_running(str(tmp_path)):
+        os.kill(pid, signal.SIGKILL)
