@@ -125,7 +125,6 @@ class ResultStore:
                     f"{self.path}:{number}: damaged results line; remove it or use a new file"
                 ) from None
             self.metrics[key] = metrics
-        self.added += 1
         self.needs_newline = self.partial_line_at is None and bool(raw) and not raw.endswith(b"\n")
 
     def __contains__(self, key: str) -> bool:
@@ -175,3 +174,4 @@ class ResultStore:
             fh.flush()
             os.fsync(fh.fileno())
         self.metrics[key] = metrics
+        self.added += 1

@@ -159,6 +159,16 @@ def run(args: argparse.Namespace) -> int:
         )
     except (ParameterError, ValueError, ClusterError, OSError) as exc:
         raise UserError(str(exc)) from None
+    except KeyboardInterrupt:
+        if bar:
+            bar.close()
+            bar = None
+        if store is not None:
+            note = f"{len(store)} points kept in {args.results} (the same command resumes)"
+        else:
+            note = "no points kept (--results FILE keeps them)"
+        print(f"plant-sim experiment: interrupted: {note}", file=sys.stderr)
+        raise
     finally:
         if bar:
             bar.close()

@@ -1,6 +1,6 @@
-"""Ctrl-C on a terminal and SIGTERM end a parallel `tcu soak` at once: every process gone,
-the episodes that finished kept in the results file, a line saying so, and the same command
-resumes from there."""
+"""Ctrl-C on a terminal and SIGTERM end a parallel `tcu soak` (and `plant-sim experiment`) at
+once: every process gone, what finished kept in the results file, a line saying so, and the
+same command resumes from there."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 TCU = str(Path(sys.executable).with_name("tcu"))
+PLANT_SIM = str(Path(sys.executable).with_name("plant-sim"))
 # generous: the machine may be loaded (bounds hangs, measures nothing)
 STARTUP_LIMIT_S = 180.0
 EXIT_LIMIT_S = 30.0
@@ -72,6 +73,23 @@ def test_sigterm_stops_every_worker_and_keeps_what_finished(tmp_path: Path) -> N
     assert_all_gone(str(results))
     kept = kept_episodes(results)
     assert f"interrupted: {kept} episodes kept in {results}" in err
+    assert "Traceback" not in err
+
+
+def test_sigterm_stops_a_parallel_experiment_and_says_what_it_kept(tmp_path: Path) -> None:
+    results = tmp_path / "force.jsonl"
+    command = [PLANT_SIM, "experiment", "force", "--workers", "2", "--results", str(results)]
+    process = subprocess.Popen(
+        command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    wait_for_episodes(results)
+    process.send_signal(signal.SIGTERM)
+    _, err = process.communicate(timeout=EXIT_LIMIT_S)
+    if process.returncode == 0:
+        pytest.skip("the sweep finished before the signal")  # a fast machine: nothing to see
+    assert process.returncode == 143
+    assert_all_gone(str(results))
+    assert f"interrupted: {kept_episodes(results)} points kept in {results}" in err
     assert "Traceback" not in err
 
 

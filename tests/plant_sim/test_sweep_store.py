@@ -166,3 +166,13 @@ def test_nothing_left_to_run_needs_no_cluster(tmp_path: Path) -> None:
     ex.map_points(_specs()[:1], workers=1, store=ResultStore(path))
     out = ex.map_points(_specs()[:1], scheduler="tcp://127.0.0.1:9", store=ResultStore(path))
     assert out[0].metrics["engaged"]
+
+
+def test_the_points_run_now_are_counted_on_a_new_file_and_on_a_reused_one(tmp_path: Path) -> None:
+    path = tmp_path / "results.jsonl"
+    store = ResultStore(path)
+    ex.map_points(_specs()[:2], workers=1, store=store)
+    assert store.added == 2  # a new file: every point ran now
+    reused = ResultStore(path)
+    ex.map_points(_specs()[:3], workers=1, store=reused)
+    assert reused.added == 1 and len(reused) == 3  # two taken from it, one run now
