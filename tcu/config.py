@@ -254,6 +254,12 @@ class SequencerConfig(_Section):
     position_step_accel_max_m_s2: float = _num(400.0, 1.0, 1e9, "m/s²")
     position_step_jitter_s: float = _num(0.0005, 0.0, 0.01, "s")
     position_step_tolerance_m: float = _num(2e-5, 0.0, 0.01, "m")
+    # ... except between the two synchronizers' rings (both readings within this of neutral):
+    # a sleeve rattling between them at 3 m/s bounces off both within one frame (healthy soak,
+    # spring synchronizer: +1.33 to -1.27 mm at +2.8 and +3.0 m/s), so there it may move
+    # either way, as far as the faster velocity carries it (the shipped gearbox's rings meet
+    # the sleeve from 1.1 mm, their chamfers end at 1.9 mm)
+    position_step_bounce_span_m: float = _num(0.002, 0.0, 0.03, "m")
     # after SAC_Status was invalid (RX timeout, errors), no closed-loop force until its frames
     # have been valid this long: the reported force must first show that they are current
     actuator_resume_hold_s: float = _num(0.005, 0.0, 1.0, "s")

@@ -737,7 +737,10 @@ class Sequencer:
         With v0, v1 the velocities of the two frames and T the time between them (+-
         ``position_step_jitter_s``), the sleeve moved by at least min(v0, v1)·T and at most
         max(v0, v1)·T (an impact only slows it), give or take ``a·T²/2`` of the push alone
-        (``position_step_accel_max_m_s2``) and ``position_step_tolerance_m``. Outside INIT
+        (``position_step_accel_max_m_s2``) and ``position_step_tolerance_m``; with both
+        readings within ``position_step_bounce_span_m`` of neutral (between the rings, where
+        a fast sleeve bounces off both in one frame) by at most max(|v0|, |v1|)·T either way,
+        give or take the same. Outside INIT
         and FAULT_LATCHED; restarts after a break or once the position is distrusted.
         """
         cfg = self.config.sequencer
@@ -764,6 +767,10 @@ class Sequencer:
         slack_m = cfg.position_step_accel_max_m_s2 * t_long_s**2 / 2.0 + (
             cfg.position_step_tolerance_m
         )
+        if max(abs(x0), abs(x1)) < cfg.position_step_bounce_span_m:
+            # between the rings: bounces off both within the frame reverse it
+            reach_m = max(abs(v0), abs(v1)) * t_long_s + slack_m
+            return not abs(x1 - x0) <= reach_m  # also NaN
         v_low, v_high = min(v0, v1), max(v0, v1)
         low_m = min(v_low * t_short_s, v_low * t_long_s) - slack_m
         high_m = max(v_high * t_short_s, v_high * t_long_s) + slack_m

@@ -643,3 +643,24 @@ def test_a_slow_sleeve_coming_to_rest_is_never_a_dead_stop() -> None:
 
 def core_sequencer() -> Sequencer:
     return TcuCore().sequencer
+
+
+@pytest.mark.parametrize(
+    ("x0_m", "x1_m", "implausible"),
+    [
+        (0.00133, -0.00127, False),  # between the rings: off gear 2's ring and gear 1's in a frame
+        (0.00533, 0.00273, True),  # the same step beyond them: the velocities do not explain it
+        (0.00133, -0.00600, True),  # further than 3 m/s carries the sleeve in the frame
+    ],
+)
+def test_a_sleeve_rattling_between_the_rings_may_reverse_within_a_frame(
+    x0_m: float, x1_m: float, implausible: bool
+) -> None:
+    core = TcuCore()
+    seq = core.sequencer
+    seq._enter(P.DISENGAGE)
+    base = ToyPlant().inputs()
+    first = dataclasses.replace(base, sleeve_position_m=x0_m, sleeve_velocity_m_s=2.8)
+    second = dataclasses.replace(base, sleeve_position_m=x1_m, sleeve_velocity_m_s=3.0)
+    assert not seq._position_step_implausible(first, core.validity(first), 0.001)
+    assert seq._position_step_implausible(second, core.validity(second), 0.001) is implausible
