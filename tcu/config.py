@@ -12,94 +12,21 @@ its default value and unit.
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
-RPM_TO_RAD_S = 2.0 * math.pi / 60.0
-
-
-class TcuConfigError(ValueError):
-    """A configuration value or key is invalid; the message is one line naming the key."""
-
-
-def _num(default: float, lo: float, hi: float, unit: str) -> Any:
-    return field(default=default, metadata={"range": (lo, hi), "unit": unit})
-
-
-def _numbers(default: tuple[float, ...], lo: float, hi: float, unit: str) -> Any:
-    """A list of numbers (a TOML array; kept as a tuple), each within [lo, hi]."""
-    return field(default=default, metadata={"items": (lo, hi), "unit": unit})
-
-
-def _choice(default: str, choices: tuple[str, ...]) -> Any:
-    return field(default=default, metadata={"choices": choices})
-
-
-def _fmt(value: float) -> str:
-    return f"{value:g}"
-
-
-class _Section:
-    """Mixin: validates fields against their metadata after construction."""
-
-    SECTION: ClassVar[str] = ""
-
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]
-            key = f"{self.SECTION}.{f.name}"
-            value = getattr(self, f.name)
-            if "range" in f.metadata:
-                lo, hi = f.metadata["range"]
-                unit = f.metadata["unit"]
-                expected_int = isinstance(f.default, int) and not isinstance(f.default, bool)
-                if isinstance(value, bool) or not isinstance(value, int | float):
-                    raise TcuConfigError(
-                        f"{key}: expected a number in [{_fmt(lo)}, {_fmt(hi)}] {unit}, "
-                        f"got {value!r}"
-                    )
-                if expected_int and not isinstance(value, int):
-                    raise TcuConfigError(
-                        f"{key}: expected an integer in [{_fmt(lo)}, {_fmt(hi)}], got {value!r}"
-                    )
-                if not (math.isfinite(value) and lo <= value <= hi):
-                    raise TcuConfigError(
-                        f"{key} = {value!r} is out of range; allowed [{_fmt(lo)}, {_fmt(hi)}] "
-                        f"{unit}".rstrip()
-                    )
-            elif "items" in f.metadata:
-                lo, hi = f.metadata["items"]
-                unit = f.metadata["unit"]
-                if not isinstance(value, list | tuple) or not all(
-                    isinstance(v, int | float) and not isinstance(v, bool) for v in value
-                ):
-                    raise TcuConfigError(
-                        f"{key}: expected a list of numbers in [{_fmt(lo)}, {_fmt(hi)}] {unit}, "
-                        f"got {value!r}"
-                    )
-                for i, v in enumerate(value):
-                    if not (math.isfinite(v) and lo <= v <= hi):
-                        raise TcuConfigError(
-                            f"{key}[{i}] = {v!r} is out of range; allowed [{_fmt(lo)}, "
-                            f"{_fmt(hi)}] {unit}"
-                        )
-                # frozen: store an immutable copy, as floats
-                object.__setattr__(self, f.name, tuple(float(v) for v in value))
-            elif "choices" in f.metadata:
-                choices = f.metadata["choices"]
-                if value not in choices:
-                    raise TcuConfigError(
-                        f"{key} = {value!r} is not allowed; allowed: {', '.join(choices)}"
-                    )
-            elif isinstance(f.default, bool) and not isinstance(value, bool):
-                raise TcuConfigError(f"{key}: expected true or false, got {value!r}")
-        self._check()
-
-    def _check(self) -> None:
-        """Cross-field checks of one section (override)."""
+from tcu.config_base import (
+    RPM_TO_RAD_S,
+    _choice,
+    _num,
+    _numbers,
+    _Section,
+)
+from tcu.config_base import TcuConfigError as TcuConfigError
+from tcu.config_driveline import DrivelineConfig, TorqueShapingConfig
 
 
 @dataclass(frozen=True, slots=True)
@@ -173,6 +100,8 @@ class LimitsConfig(_Section):
     shift_force_max_n: float = _num(300.0, 1.0, 2000.0, "N")
     motor_torque_max_nm: float = _num(250.0, 1.0, 2000.0, "N·m")
     motor_speed_max_rad_s: float = _num(1200.0, 10.0, 5000.0, "rad/s")
+    # the inverter's power limit: above limit/torque the motor's torque falls with speed
+    motor_power_max_w: float = _num(90_000.0, 100.0, 2e6, "W")
 
 
 @dataclass(frozen=True, slots=True)
@@ -180,6 +109,8 @@ class SequencerConfig(_Section):
     """Shift sequence: per-phase time budgets (s), ramps, retries, plausibility."""
 
     SECTION: ClassVar[str] = "sequencer"
+    # the torque phases' budgets are margins: beyond them each has the time its S-curve needs
+    # from the torque it starts at (torque_shaping) before TORQUE_RAMP_TIMEOUT
     torque_reduction_budget_s: float = _num(0.3, 0.001, 10.0, "s")
     # a healthy disengagement may stall among the ring teeth for 100 ms under the loop's push
     # and take 80 ms more to settle at neutral after breaking free (healthy soak, spring)
@@ -188,9 +119,9 @@ class SequencerConfig(_Section):
     engage_budget_s: float = _num(0.8, 0.001, 10.0, "s")
     torque_restore_budget_s: float = _num(0.5, 0.001, 10.0, "s")
     safe_neutral_budget_s: float = _num(0.5, 0.001, 10.0, "s")
-    # rate limit of the EM torque command in ramps (N·m/s)
+    # the EM torque's rate never exceeds this (N·m/s), whatever torque_shaping allows
     torque_ramp_rate_nm_s: float = _num(1000.0, 1.0, 1e6, "N·m/s")
-    # |reported EM torque| below this counts as zero torque
+    # the reported EM torque within this of the torque that transmits none counts as zero
     torque_zero_tolerance_nm: float = _num(5.0, 0.0, 100.0, "N·m")
     # engagement attempts after the first (back off to neutral, re-sync, engage again)
     engage_retries: int = _num(1, 0, 10, "")
@@ -570,6 +501,8 @@ class TcuConfig(_Section):
     tooth_butt: ToothButtConfig = field(default_factory=ToothButtConfig)
     strategy: StrategyConfig = field(default_factory=StrategyConfig)
     guard: GuardConfig = field(default_factory=GuardConfig)
+    driveline: DrivelineConfig = field(default_factory=DrivelineConfig)
+    torque_shaping: TorqueShapingConfig = field(default_factory=TorqueShapingConfig)
 
     def _check(self) -> None:
         sync = self.speed_sync
@@ -587,14 +520,6 @@ class TcuConfig(_Section):
                 "speed_sync.residual_rad_s + speed_sync.tolerance_rad_s "
                 f"({sync.residual_rad_s + sync.tolerance_rad_s:g} rad/s)"
             )
-        ramp_time_s = self.limits.motor_torque_max_nm / self.sequencer.torque_ramp_rate_nm_s
-        for key in ("torque_reduction_budget_s", "torque_restore_budget_s"):
-            if getattr(self.sequencer, key) < ramp_time_s:
-                raise TcuConfigError(
-                    f"sequencer.{key} must be at least the full ramp time "
-                    f"limits.motor_torque_max_nm / sequencer.torque_ramp_rate_nm_s "
-                    f"= {ramp_time_s:g} s"
-                )
         if self.tooth_butt.torque_nm > self.speed_sync.torque_limit_nm:
             raise TcuConfigError(
                 "tooth_butt.torque_nm must be at most speed_sync.torque_limit_nm "

@@ -22,6 +22,12 @@ from __future__ import annotations
 import math
 
 from tcu.config import TcuConfig
+from tcu.control.driveline import (
+    DrivelineObserver,
+    TorqueShaper,
+    damping_torque_nm,
+    torque_rate_limit_nm_s,
+)
 from tcu.control.speed_sync import SpeedSyncController
 from tcu.control.strategies import ForceStrategy, make_disengage_strategy, make_strategy
 from tcu.safety.guard import OutputGuard
@@ -83,6 +89,10 @@ class TcuCore:
         self.force_sanity_n = 10.0 * cfg.limits.shift_force_max_n
         self.torque_sanity_nm = 10.0 * cfg.limits.motor_torque_max_nm
         self.torque_command_nm = 0.0
+        self.shaper = TorqueShaper(cfg.torque_shaping.jerk_rise_s)
+        self.observer = DrivelineObserver(cfg)
+        self.zero_torque_nm = 0.0  # the EM torque that transmits none (motor side's inertia)
+        self.reduction_from_nm = 0.0  # the shaped torque when the reduction began
         self.force_command_n = 0.0  # last cycle's guarded shift force (0 when disabled)
         self.last_vcu_request = ShiftRequest.NONE
         self.seen_entries = -1
@@ -180,8 +190,17 @@ class TcuCore:
         else:
             torque_goal_nm = 0.0
 
+        self._observe(inputs, valid, dt_s)
+        reducing = seq.phase is P.TORQUE_REDUCTION
         phase = seq.step(
-            inputs, valid, self.torque_command_nm, torque_goal_nm, dt_s, self.force_command_n
+            inputs,
+            valid,
+            self.shaper.value,
+            0.0 if reducing else torque_goal_nm,
+            dt_s,
+            self.force_command_n,
+            transmitted_nm=self.observer.transmitted_nm,
+            zero_torque_nm=self.zero_torque_nm,
         )
         if seq.phase_entries != self.seen_entries:
             self.seen_entries = seq.phase_entries
@@ -228,8 +247,7 @@ class TcuCore:
 
         # --- EM torque
         if phase in _TORQUE_PHASES:
-            goal_nm = 0.0 if phase is P.TORQUE_REDUCTION else torque_goal_nm
-            self.torque_command_nm = self._ramp(self.torque_command_nm, goal_nm, dt_s)
+            self.torque_command_nm = self._shaped_torque_nm(phase, torque_goal_nm, dt_s)
             mode = MotorMode.TORQUE
         elif phase is P.SPEED_SYNC and valid.inverter and valid.speed:
             ratio = self.ratios.get(seq.target_gear)
@@ -287,6 +305,11 @@ class TcuCore:
         if guarded.limited:
             seq.show_transient(FaultCode.GUARD_LIMITED)
             # keep the ramp state equal to what is actually commanded
+            if (
+                self.torque_command_nm != guarded.motor_torque_request_nm
+                and phase in _TORQUE_PHASES
+            ):
+                self.shaper.reset(guarded.motor_torque_request_nm)
             self.torque_command_nm = guarded.motor_torque_request_nm
 
         self.force_command_n = (
@@ -328,6 +351,16 @@ class TcuCore:
             self.speed_sync.reset()
         if phase is P.TORQUE_RESTORE or phase is P.SPEED_SYNC:
             self.torque_command_nm = 0.0  # EM torque is zero when these phases begin
+            self.shaper.reset(0.0)
+            if phase is P.TORQUE_RESTORE and valid.vehicle:
+                self.sequencer.budget_allowance_s = self._ramp_time_s(
+                    inputs.driver_torque_demand_nm
+                )
+        elif phase is P.TORQUE_REDUCTION:
+            self.reduction_from_nm = self.shaper.value
+            self.sequencer.budget_allowance_s = self._ramp_time_s(self.shaper.value)
+        elif phase not in _TORQUE_PHASES:
+            self.shaper.reset(0.0)
 
     def _engaged_target_m(self, gear: Gear) -> float:
         if gear is Gear.GEAR_2:
@@ -336,13 +369,61 @@ class TcuCore:
             return -self.engaged_position_m
         return 0.0
 
-    def _ramp(self, value_nm: float, goal_nm: float, dt_s: float) -> float:
-        step_nm = self.ramp_rate_nm_s * dt_s
-        if goal_nm > value_nm + step_nm:
-            return value_nm + step_nm
-        if goal_nm < value_nm - step_nm:
-            return value_nm - step_nm
-        return goal_nm
+    def _observe(self, inputs: TcuInputs, valid: Validity, dt_s: float) -> None:
+        """Step the driveline observer; the EM torque that transmits none."""
+        obs = self.observer
+        seq = self.sequencer
+        if valid.inverter:
+            fresh = inputs.inverter_age_s < 0.5 * dt_s  # a new INV_Status sample
+            obs.update_transmitted(
+                inputs.motor_speed_rad_s, inputs.motor_torque_nm, fresh, inputs.time_s, dt_s
+            )
+        else:
+            obs.reset()
+        ratio = self.ratios.get(seq.engaged_gear)
+        in_gear = seq.phase in _TORQUE_PHASES
+        if ratio is not None and in_gear and valid.speed and valid.vehicle:
+            obs.update_twist(inputs.output_shaft_speed_rad_s, inputs.vehicle_speed_m_s, ratio, dt_s)
+            d = self.config.driveline
+            # the motor side turning with the wheels, at the vehicle's acceleration
+            wheel_accel_rad_s2 = inputs.vehicle_accel_m_s2 / d.wheel_radius_m
+            accel_nm = d.motor_side_inertia_kg_m2 * ratio * d.final_drive_ratio * wheel_accel_rad_s2
+            limit_nm = self.config.sequencer.torque_zero_tolerance_nm
+            self.zero_torque_nm = max(-limit_nm, min(limit_nm, accel_nm))
+        else:
+            obs.reset_twist()
+            self.zero_torque_nm = 0.0
+
+    def _ramp_time_s(self, torque_nm: float) -> float:
+        """How long the shift's S-curve takes between 0 and ``torque_nm`` in the gear the torque
+        goes through (its straight part plus the two corners)."""
+        ratio = self.ratios.get(self.sequencer.engaged_gear)
+        shaping = self.config.torque_shaping
+        if ratio is None or not math.isfinite(torque_nm):
+            return 0.0
+        rate_nm_s = torque_rate_limit_nm_s(self.config, ratio, shaping.shift_jerk_max_m_s3)
+        torque_nm = min(abs(torque_nm), self.torque_max_nm)
+        return torque_nm / rate_nm_s + 2.0 * shaping.jerk_rise_s
+
+    def _shaped_torque_nm(self, phase: ShiftPhase, goal_nm: float, dt_s: float) -> float:
+        """The EM torque of a torque phase: the S-curve towards its goal, the motor side's
+        own inertia in the reduction, and the active damping."""
+        seq = self.sequencer
+        shaping = self.config.torque_shaping
+        ratio = self.ratios.get(seq.engaged_gear)
+        jerk = shaping.in_gear_jerk_max_m_s3 if phase is P.IN_GEAR else shaping.shift_jerk_max_m_s3
+        rate_nm_s = (
+            torque_rate_limit_nm_s(self.config, ratio, jerk) if ratio else self.ramp_rate_nm_s
+        )
+        reducing = phase is P.TORQUE_REDUCTION
+        shaped_nm = self.shaper.update(0.0 if reducing else goal_nm, rate_nm_s, dt_s)
+        extra_nm = damping_torque_nm(self.config, self.observer.twist_rate_rad_s)
+        if reducing:
+            # blended in as the torque falls: at its end the motor turns itself with the wheels
+            start_nm = abs(self.reduction_from_nm)
+            share = 1.0 - abs(shaped_nm) / start_nm if start_nm > 0.0 else 1.0
+            extra_nm += share * self.zero_torque_nm
+        return shaped_nm + extra_nm
 
     def _safe_outputs(self) -> TcuOutputs:
         self.torque_command_nm = 0.0

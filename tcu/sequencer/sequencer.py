@@ -115,6 +115,10 @@ class Sequencer:
         self.sync_hold_s = 0.0
         self.engaged_hold_s = 0.0
         self.neutral_hold_s = 0.0
+        self.unloaded_s = 0.0
+        # time the phase's budget is extended by, beyond its calibrated value: the torque
+        # phases' ramps take as long as the torque they start from needs (set by the core)
+        self.budget_allowance_s = 0.0
         self.sync_lost_s = 0.0
         self.implausible_s = 0.0
         # frozen position under force (see _position_frozen_under_force)
@@ -204,14 +208,24 @@ class Sequencer:
         torque_goal_nm: float,
         dt_s: float,
         force_command_n: float = 0.0,
+        *,
+        transmitted_nm: float = 0.0,
+        zero_torque_nm: float = 0.0,
     ) -> ShiftPhase:
-        """Advance one cycle; returns the phase the cycle ends in."""
+        """Advance one cycle; returns the phase the cycle ends in (see :meth:`detect`)."""
         self.phase_time_s += dt_s
         self._position_m = inputs.sleeve_position_m
         if self.transient_left_s > 0.0:
             self.transient_left_s -= dt_s
         events = self.detect(
-            inputs, valid, torque_command_nm, torque_goal_nm, dt_s, force_command_n
+            inputs,
+            valid,
+            torque_command_nm,
+            torque_goal_nm,
+            dt_s,
+            force_command_n,
+            transmitted_nm=transmitted_nm,
+            zero_torque_nm=zero_torque_nm,
         )
         self.last_events = [event for event, _ in events]
         for event, event_fault in events:
@@ -227,11 +241,19 @@ class Sequencer:
         torque_goal_nm: float,
         dt_s: float,
         force_command_n: float = 0.0,
+        *,
+        transmitted_nm: float = 0.0,
+        zero_torque_nm: float = 0.0,
     ) -> list[tuple[Event, FaultCode]]:
         """Events of this cycle in priority order, each with its own fault code.
 
-        ``force_command_n``: the shift force commanded in the previous cycle (N, 0 when the
-        actuator was disabled), for the reported-force check."""
+        ``torque_command_nm``: the shaped EM torque of the previous cycle, ``torque_goal_nm``
+        the goal it goes to (N·m). ``force_command_n``: the shift force commanded in the
+        previous cycle (N, 0 when the actuator was disabled), for the reported-force check.
+        ``transmitted_nm``: the estimated torque the input shaft transmits (N·m at the motor,
+        NaN: unknown); ``zero_torque_nm``: the EM torque that transmits none (what turns the
+        motor side with the wheels), which the inverter must report at the end of the
+        reduction."""
         cfg = self.config
         g = cfg.geometry
         phase = self.phase
@@ -279,6 +301,8 @@ class Sequencer:
 
         budget = self.budgets_s.get(phase)
         budget_running = not (phase is P.SAFE_NEUTRAL and self.neutral_confirmed)
+        if budget is not None:
+            budget += self.budget_allowance_s
         if budget is not None and budget_running and self.phase_time_s >= budget - TIME_EPS_S:
             events.append((Event.PHASE_TIMEOUT, none))
 
@@ -294,9 +318,15 @@ class Sequencer:
         elif phase is P.TORQUE_REDUCTION:
             reported_ok = (
                 valid.inverter
-                and abs(inputs.motor_torque_nm) <= cfg.sequencer.torque_zero_tolerance_nm
+                and abs(inputs.motor_torque_nm - zero_torque_nm)
+                <= cfg.sequencer.torque_zero_tolerance_nm
             )
-            if torque_command_nm == 0.0 and reported_ok:
+            # the shafts unwound, not only the torque commanded off: a sleeve pulled out of a
+            # wound driveline releases the twist into the vehicle (NaN: never unloaded)
+            unloaded = abs(transmitted_nm) <= cfg.torque_shaping.transmitted_zero_nm
+            self.unloaded_s = self.unloaded_s + dt_s if unloaded else 0.0
+            held = self.unloaded_s >= cfg.torque_shaping.transmitted_zero_hold_s - TIME_EPS_S
+            if torque_command_nm == 0.0 and reported_ok and unloaded and held:
                 events.append((Event.TORQUE_ZERO_REACHED, none))
         elif phase is P.DISENGAGE or (phase is P.SAFE_NEUTRAL and not self.neutral_confirmed):
             settled = (
@@ -864,6 +894,8 @@ class Sequencer:
         self.sync_hold_s = 0.0
         self.engaged_hold_s = 0.0
         self.neutral_hold_s = 0.0
+        self.unloaded_s = 0.0
+        self.budget_allowance_s = 0.0
         self.sync_lost_s = 0.0
         self.implausible_s = 0.0
         self.butt_attempts_left = self.config.tooth_butt.attempts if phase is P.ENGAGE else 0

@@ -14,12 +14,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import pytest
-from harness import CONFIG, LATENCY_S, FaultRun, P, at_phase, run_faults
+from harness import CONFIG, LATENCY_S, UPSHIFT, FaultRun, P, at_phase, run_faults
 
 from can_io.faulty_bus import FrameFault
 from cosim.run import CosimScenario
 from plant_sim.faults import PlantFault
 from plant_sim.nodes import ShiftEvent
+from tcu.control.driveline import torque_rate_limit_nm_s
 from tcu.types import FaultCode, MotorMode
 
 F = FaultCode
@@ -46,7 +47,17 @@ BUDGET_ECHO_S = (
 BUDGET_CONTRACT_S = 0.010 + LATENCY_S  # the actuator's command timeout, then SAFE_STOP seen
 RX_INVALID = {F.ACTUATOR_RX_INVALID, F.INVERTER_RX_INVALID, F.SPEED_RX_INVALID}
 RECOVERY = CosimScenario(
-    shifts=(ShiftEvent(0.1, 2), ShiftEvent(0.9, 1), ShiftEvent(1.0, 2)), duration_s=2.2
+    shifts=(ShiftEvent(0.1, 2), ShiftEvent(0.9, 1), ShiftEvent(1.0, 2)), duration_s=3.0
+)
+# the reduction's budget is a margin beyond its S-curve from the torque it starts at (at most
+# the driver's, in gear 1)
+TORQUE_REDUCTION_BUDGET_S = (
+    SEQ.torque_reduction_budget_s
+    + UPSHIFT.driver_torque_nm
+    / torque_rate_limit_nm_s(
+        CONFIG, CONFIG.geometry.gear1_ratio, CONFIG.torque_shaping.shift_jerk_max_m_s3
+    )
+    + 2 * CONFIG.torque_shaping.jerk_rise_s
 )
 
 
@@ -223,7 +234,13 @@ CASES = [
         # below the RX timeout, but more than the position loop can take: the push of the
         # disengagement echoed late shows the values older than they look
         "delay_beyond_the_loop",
-        _frame("delay", P.TORQUE_REDUCTION, ("SAC_Status",), delay_s=0.004, length_s=0.2),
+        _frame(
+            "delay",
+            P.TORQUE_REDUCTION,
+            ("SAC_Status",),
+            delay_s=0.004,
+            length_s=round(at_phase(P.DISENGAGE) - at_phase(P.TORQUE_REDUCTION) + 0.1, 3),
+        ),
         frozenset({F.POSITION_IMPLAUSIBLE}),
         BUDGET_ECHO_S,
         _latched_no_force,
@@ -333,7 +350,7 @@ CASES = [
         _plant("speed_sensor_loss", P.SPEED_SYNC, 0.01),
         frozenset({F.SPEED_IMPLAUSIBLE}),
         BUDGET_PLAUSIBILITY_S + 0.001,  # + one TSM_Speeds cycle (1 ms) until the step is read
-        lambda run: (_safe_neutral(run), _no_shift_after(run, 0.25)),
+        lambda run: (_safe_neutral(run), _no_shift_after(run, at_phase(P.SPEED_SYNC) + 0.05)),
     ),
     Case(
         "actuator_jammed",
@@ -343,11 +360,15 @@ CASES = [
         _old_gear,
     ),
     Case(
+        # the sleeve comes out of the unloaded gear even at 30 N; the engagement cannot be
+        # pushed through: ENGAGE_TIMEOUT, the retry's too, then back into the old gear
         "actuator_weak",
         _plant("actuator_weak", P.DISENGAGE, 0.0, value=30.0),
-        frozenset({F.DISENGAGE_TIMEOUT}),
-        SEQ.disengage_budget_s + LATENCY_S,
+        frozenset({F.ENGAGE_TIMEOUT}),
+        # a weakened disengagement takes up to 0.1 s longer to reach neutral
+        at_phase(P.ENGAGE) - at_phase(P.DISENGAGE) + SEQ.engage_budget_s + 0.1 + LATENCY_S,
         _old_gear,
+        CosimScenario(duration_s=4.0),
     ),
     Case(
         "torque_spring_broken",
@@ -360,7 +381,7 @@ CASES = [
         "em_not_following_torque",
         _plant("em_torque_frozen", P.TORQUE_REDUCTION, 0.0),
         frozenset({F.TORQUE_RAMP_TIMEOUT}),
-        SEQ.torque_reduction_budget_s + LATENCY_S,
+        TORQUE_REDUCTION_BUDGET_S + LATENCY_S,
         _old_gear,
     ),
     Case(
@@ -369,7 +390,7 @@ CASES = [
         frozenset({F.SYNC_TIMEOUT}),
         SEQ.speed_sync_budget_s + LATENCY_S,
         _old_gear,
-        CosimScenario(duration_s=2.0),
+        CosimScenario(duration_s=2.6),
     ),
 ]
 

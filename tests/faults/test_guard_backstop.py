@@ -97,13 +97,14 @@ def motor_never_off(torque_nm: float) -> Callable[[TcuCore], None]:
 
 
 def runaway_ramp(core: TcuCore) -> None:
-    """The core's torque ramp keeps rising at its rate, past its goal (a lost saturation)."""
-    assert callable(getattr(core, "_ramp", None)), "TcuCore has no torque ramp to replace"
+    """The core's torque shaper keeps rising at its rate, past its goal (a lost saturation)."""
+    shaper = core.shaper
 
-    def ramp(value_nm: float, goal_nm: float, dt_s: float) -> float:
-        return value_nm + core.ramp_rate_nm_s * dt_s
+    def update(goal_nm: float, rate_max_nm_s: float, dt_s: float) -> float:
+        shaper.value += rate_max_nm_s * dt_s
+        return shaper.value
 
-    core._ramp = ramp  # type: ignore[method-assign]
+    shaper.update = update  # type: ignore[method-assign]
 
 
 # ---------------------------------------------------------------- what went onto the bus
@@ -193,7 +194,8 @@ def test_a_stuck_force_is_cut_while_the_position_is_invalid_and_once_the_actuato
     stuck_n = -150.0
     start_s = at_phase(P.DISENGAGE)
     result, observer = run(
-        CosimScenario(duration_s=0.9),
+        # SAFE_NEUTRAL's budget, and 0.2 s latched
+        CosimScenario(duration_s=round(start_s + CONFIG.sequencer.safe_neutral_budget_s + 0.25, 3)),
         [SoftwareFault(start_s, stuck_force(stuck_n))],
         [FrameFault("drop", start_s, messages=("SAC_Status",), max_frames=30)],
     )
@@ -245,11 +247,13 @@ def test_a_motor_request_in_zero_torque_phases_is_switched_off() -> None:
 
 
 def test_a_runaway_torque_ramp_is_held_at_the_torque_limit() -> None:
-    """Torque ramp running away (1000 N·m/s past its goal) in gear from 50 ms: the bus never
+    """Torque shaper running away (at its rate past its goal) in gear from 50 ms: the bus never
     carries more than limits.motor_torque_max_nm, the limit is reached (the fault is live) and
     GUARD_LIMITED shows in TCU_Status."""
     limit_nm = LIMITS.motor_torque_max_nm
-    _result, observer = run(IN_GEAR_1, [SoftwareFault(0.05, runaway_ramp)])
+    # long enough for the in-gear rate (gear 1) to carry the torque to the limit
+    in_gear_1 = CosimScenario(shifts=(), duration_s=1.2)
+    _result, observer = run(in_gear_1, [SoftwareFault(0.05, runaway_ramp)])
     torques = [
         float(c.values["MotorTorqueRequest_Nm"])
         for c in observer.motor_cmds

@@ -4,7 +4,9 @@ Sleeve: mass with viscous damping, end stops at ±x_engaged, locked while torque
 an engaged gear, blocked at ±1 mm when engaging against a speed difference above 6 rad/s
 (rad/s at the output shaft). Motor: first-order torque response; in gear it is rigidly tied to
 the output shaft, in neutral it spins on its own inertia. Vehicle: a large inertia at the
-output shaft. Faults can be injected by setting the attributes.
+output shaft, its speed and acceleration reported through the final drive and wheel radius of
+the TCU's calibration (a rigid driveline: no twist). Faults can be injected by setting the
+attributes.
 """
 
 from __future__ import annotations
@@ -31,6 +33,9 @@ class ToyPlant:
     motor_speed_rad_s: float = 120.0
     output_speed_rad_s: float = 50.0
     motor_torque_nm: float = 0.0
+    output_accel_rad_s2: float = 0.0
+    final_drive_ratio: float = 4.5
+    wheel_radius_m: float = 0.3
     engaged: int = 1
     time_s: float = 0.0
     stuck: bool = False  # jammed actuator: no force (it reports 0 N), the sleeve stays put
@@ -73,8 +78,12 @@ class ToyPlant:
             speed_valid=True,
             driver_torque_demand_nm=self.driver_demand_nm,
             shift_request=self.shift_request,
-            vehicle_speed_m_s=self.output_speed_rad_s * 0.3,
-            vehicle_accel_m_s2=0.0,
+            vehicle_speed_m_s=self.output_speed_rad_s
+            * self.wheel_radius_m
+            / self.final_drive_ratio,
+            vehicle_accel_m_s2=self.output_accel_rad_s2
+            * self.wheel_radius_m
+            / self.final_drive_ratio,
             vehicle_valid=True,
         )
 
@@ -142,11 +151,14 @@ class ToyPlant:
         if self.engaged:
             i = self.ratio(self.engaged)
             j_total = self.vehicle_inertia_kg_m2 + self.motor_inertia_kg_m2 * i * i
-            self.output_speed_rad_s += self.motor_torque_nm * i / j_total * dt_s
+            self.output_accel_rad_s2 = self.motor_torque_nm * i / j_total
+            self.output_speed_rad_s += self.output_accel_rad_s2 * dt_s
             self.motor_speed_rad_s = self.output_speed_rad_s * i
         elif locked_gear:
+            self.output_accel_rad_s2 = 0.0
             self.motor_speed_rad_s = self.output_speed_rad_s * self.ratio(locked_gear)
         else:
+            self.output_accel_rad_s2 = 0.0
             self.motor_speed_rad_s += self.motor_torque_nm / self.motor_inertia_kg_m2 * dt_s
 
 
@@ -161,3 +173,21 @@ def run(core: object, plant: ToyPlant, seconds: float, dt_s: float = 0.001) -> l
         history.append(out)
         plant.step(out, dt_s)
     return history
+
+
+def run_until(
+    core: object, plant: ToyPlant, phase: object, limit_s: float = 3.0, dt_s: float = 0.001
+) -> list[TcuOutputs]:
+    """Closed loop until the core's outputs show ``phase`` (at most ``limit_s``); returns
+    every cycle's outputs, the last one in ``phase``."""
+    from tcu.core import TcuCore
+
+    assert isinstance(core, TcuCore)
+    history: list[TcuOutputs] = []
+    for _ in range(round(limit_s / dt_s)):
+        out = core.step(plant.inputs(), dt_s)
+        history.append(out)
+        plant.step(out, dt_s)
+        if out.phase is phase:
+            return history
+    raise AssertionError(f"{phase} not reached within {limit_s} s; last {history[-1].phase}")

@@ -111,8 +111,10 @@ def test_cross_field_checks() -> None:
         config_from_mapping({"geometry": {"gear1_ratio": 1.2}})
     with pytest.raises(TcuConfigError, match=r"^guard.engage_speed_difference_max_rad_s"):
         config_from_mapping({"guard": {"engage_speed_difference_max_rad_s": 1.0}})
-    with pytest.raises(TcuConfigError, match=r"^sequencer.torque_reduction_budget_s must be"):
-        config_from_mapping({"sequencer": {"torque_reduction_budget_s": 0.01}})
+    with pytest.raises(TcuConfigError, match=r"^torque_shaping.damping_filter_s must be below"):
+        config_from_mapping(
+            {"torque_shaping": {"damping_filter_s": 0.1, "damping_washout_s": 0.05}}
+        )
 
 
 def test_file_errors_are_one_line(tmp_path: Path) -> None:

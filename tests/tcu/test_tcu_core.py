@@ -7,7 +7,7 @@ import math
 from collections.abc import Callable
 
 import pytest
-from tcu_toy_plant import ToyPlant, run
+from tcu_toy_plant import ToyPlant, run, run_until
 
 from tcu.config import SequencerConfig, SpeedSyncConfig, StrategyConfig, TcuConfig
 from tcu.core import TcuCore
@@ -171,8 +171,8 @@ def test_failed_synchronisation_aborts_to_the_old_gear() -> None:
 def test_actuator_input_lost_mid_shift_goes_safe_neutral_with_zero_torque() -> None:
     core, toy = started()
     toy.shift_request = ShiftRequest.GEAR_2
-    history = run(core, toy, 0.15)
-    assert history[-1].phase is P.SPEED_SYNC
+    run_until(core, toy, P.SPEED_SYNC)
+    run(core, toy, 0.02)
     inputs = dataclasses.replace(toy.inputs(), actuator_valid=False)
     out = core.step(inputs, 0.001)
     assert out.phase is P.SAFE_NEUTRAL
@@ -223,8 +223,7 @@ def test_manual_request_and_requests_for_the_current_gear() -> None:
 def test_a_gear_requested_during_a_shift_is_shifted_to_once_that_shift_ends_in_gear() -> None:
     core, toy = started()
     toy.shift_request = ShiftRequest.GEAR_2
-    history = run(core, toy, 0.06)
-    assert history[-1].phase is P.DISENGAGE
+    run_until(core, toy, P.DISENGAGE)
     toy.shift_request = ShiftRequest.GEAR_1  # the vehicle changes its mind mid-shift
     out = core.step(toy.inputs(), 0.001)
     assert out.phase is P.DISENGAGE and out.fault_code is FaultCode.NONE  # not refused
@@ -237,7 +236,7 @@ def test_a_gear_requested_during_a_shift_is_shifted_to_once_that_shift_ends_in_g
 def test_asking_again_for_the_gear_being_shifted_to_withdraws_a_deferred_request() -> None:
     core, toy = started()
     toy.shift_request = ShiftRequest.GEAR_2
-    run(core, toy, 0.06)
+    run_until(core, toy, P.DISENGAGE)
     toy.shift_request = ShiftRequest.GEAR_1
     run(core, toy, 0.01)
     toy.shift_request = ShiftRequest.GEAR_2
@@ -338,7 +337,8 @@ BAD_VALUES = [float("nan"), float("inf"), -float("inf"), 1e300]
 def test_bad_values_never_raise_and_count_as_invalid(field: str, value: float) -> None:
     core, toy = started()
     toy.shift_request = ShiftRequest.GEAR_2
-    run(core, toy, 0.15)
+    run_until(core, toy, P.SPEED_SYNC)
+    run(core, toy, 0.02)
     out = core.step(dataclasses.replace(toy.inputs(), **{field: value}), float("nan"))
     assert core.internal_error_count == 0
     for number in (out.shift_force_request_n, out.motor_torque_request_nm):
@@ -605,7 +605,8 @@ def test_a_position_step_the_velocity_explains_is_not_implausible() -> None:
 def test_no_closed_loop_force_on_a_position_older_than_its_age_limit() -> None:
     core, toy = started()
     toy.shift_request = ShiftRequest.GEAR_2
-    run(core, toy, 0.08)  # torque reduced: pushing out of gear 1
+    run_until(core, toy, P.DISENGAGE)  # torque reduced: pushing out of gear 1
+    run(core, toy, 0.002)
     max_age_s = core.config.sequencer.position_max_age_s
     fresh = core.step(dataclasses.replace(toy.inputs(), actuator_age_s=max_age_s), 0.001)
     assert fresh.phase is P.DISENGAGE and fresh.shift_force_request_n != 0.0

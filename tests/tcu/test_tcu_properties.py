@@ -114,6 +114,8 @@ class InvariantChecker:
             self.run_steps += 1
         budget = BUDGET_S.get(out.phase)
         if budget is not None:
+            # the torque phases have the time their ramps need on top
+            budget += core.sequencer.budget_allowance_s
             assert self.run_steps * self.dt_s <= budget + 1e-9, (out.phase, self.run_steps)
 
 
