@@ -17,6 +17,7 @@ synchronizer's response to those is strongly nonlinear, so its KPIs are not a 5 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any, Protocol, TypeVar
 
@@ -24,7 +25,7 @@ from can_io.codec import Codec
 from cosim.run import CosimScenario, with_strategy
 from plant_sim.driver import metric_config
 from plant_sim.metrics import ShiftMetrics, compute_metrics
-from plant_sim.nodes import ShiftEvent, TraceRecorder
+from plant_sim.nodes import ShiftEvent, TraceRecorder, driver_torque_at
 from plant_sim.params import PlantParams, load_params
 from plant_sim.plant import Plant, PlantInputs, PlantOutputs
 from tcu.config import TcuConfig
@@ -123,7 +124,7 @@ class RequestPlan(Protocol):
 def _tcu_inputs(
     seen: dict[str, tuple[float, PlantOutputs]],
     scenario: CosimScenario,
-    driver_torque_nm: float,
+    driver_torque_nm: Callable[[float], float],
     now_s: float,
     plan: RequestPlan | None = None,
 ) -> TcuInputs:
@@ -146,7 +147,7 @@ def _tcu_inputs(
         inverter_valid=True,
         output_shaft_speed_rad_s=tsm.output_shaft_speed_rad_s,
         speed_valid=True,
-        driver_torque_demand_nm=driver_torque_nm,
+        driver_torque_demand_nm=driver_torque_nm(request_time_s),
         shift_request=ShiftRequest(request),
         vehicle_speed_m_s=vehicle.vehicle_speed_m_s,
         vehicle_accel_m_s2=vehicle.vehicle_accel_m_s2,
@@ -195,10 +196,14 @@ def run_offline(
         motor_torque_nm=scenario.driver_torque_nm,
         idle_dog_phase_fraction=idle_dog_phase_fraction,
     )
-    # the driver's demand as VCU_Request carries it (the plant sends the scenario's value)
-    driver_nm = on_the_bus(
-        codec, "VCU_Request", {"DriverTorqueDemand_Nm": scenario.driver_torque_nm}
-    )["DriverTorqueDemand_Nm"]
+
+    def driver_nm(time_s: float) -> float:
+        """The driver's demand as VCU_Request carries it at ``time_s``."""
+        demand = driver_torque_at(scenario.driver_torque_nm, scenario.torque_steps, time_s)
+        return on_the_bus(codec, "VCU_Request", {"DriverTorqueDemand_Nm": demand})[
+            "DriverTorqueDemand_Nm"
+        ]
+
     plant_cycles = {name: _cycle_ticks(codec, name) for name in _PLANT_MESSAGES}
     tcu_cycles = {name: _cycle_ticks(codec, name) for name in _TCU_MESSAGES}
     recorder = TraceRecorder()

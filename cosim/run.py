@@ -18,7 +18,7 @@ from can_io.bus import BusConfig, BusesConfig
 from can_io.codec import Codec
 from can_io.faulty_bus import FrameFault
 from plant_sim.faults import PlantFaultInjector
-from plant_sim.nodes import ShiftEvent
+from plant_sim.nodes import ShiftEvent, TorqueStep
 from plant_sim.params import PlantParams, load_params
 from plant_sim.service import PlantService, PlantServiceConfig, Scenario, ShiftResult
 from tcu.config import TcuConfig
@@ -36,6 +36,7 @@ class CosimScenario:
     vehicle_speed_m_s: float = 8.0
     driver_torque_nm: float = 60.0
     shifts: tuple[ShiftEvent, ...] = (ShiftEvent(0.1, 2),)
+    torque_steps: tuple[TorqueStep, ...] = ()
     duration_s: float = 1.0
     time_mode: str = "lockstep"
 
@@ -43,7 +44,8 @@ class CosimScenario:
     def single_shift(
         *, downshift: bool = False, synchronizer: str = "spring", strategy: str | None = None
     ) -> CosimScenario:
-        """A 1→2 upshift (or 2→1 downshift) requested at 0.1 s, 1 s in all."""
+        """A 1→2 upshift (or 2→1 downshift) requested at 0.1 s, 2 s in all: the shift
+        with its jerk-limited torque phases, and the shuffle window after it."""
         return CosimScenario(
             synchronizer=synchronizer,
             strategy=strategy,
@@ -51,6 +53,7 @@ class CosimScenario:
             vehicle_speed_m_s=12.0 if downshift else 8.0,
             driver_torque_nm=30.0 if downshift else 60.0,
             shifts=(ShiftEvent(0.1, 1 if downshift else 2),),
+            duration_s=2.0,
         )
 
 
@@ -130,6 +133,7 @@ def run_cosim(
             vehicle_speed_m_s=scenario.vehicle_speed_m_s,
             driver_torque_nm=scenario.driver_torque_nm,
             shifts=scenario.shifts,
+            torque_steps=scenario.torque_steps,
         ),
     )
     plant = PlantService(

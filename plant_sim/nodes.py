@@ -48,11 +48,25 @@ class ShiftEvent:
 
 
 @dataclass(frozen=True)
+class TorqueStep:
+    """From ``at_s`` on, the driver asks for ``torque_nm`` (a tip-in or tip-out)."""
+
+    at_s: float
+    torque_nm: float
+
+
+@dataclass(frozen=True)
 class DriveScenario:
-    """What the VCU does: a constant driver torque demand and a list of shift requests."""
+    """What the VCU does: a driver torque demand (constant, or stepped at given times) and a
+    list of shift requests."""
 
     driver_torque_nm: float = 60.0
     shifts: tuple[ShiftEvent, ...] = ()
+    torque_steps: tuple[TorqueStep, ...] = ()
+
+    def driver_torque_at(self, time_s: float) -> float:
+        """The driver's torque demand at ``time_s`` (N·m): the last step's, or the initial."""
+        return driver_torque_at(self.driver_torque_nm, self.torque_steps, time_s)
 
     def request_at(self, time_s: float) -> int:
         """The ShiftRequest in force at ``time_s``: the last event's gear, 0 before any."""
@@ -61,6 +75,15 @@ class DriveScenario:
             if event.at_s <= time_s:
                 gear = event.gear
         return gear
+
+
+def driver_torque_at(initial_nm: float, steps: tuple[TorqueStep, ...], time_s: float) -> float:
+    """The torque of the last of ``steps`` at or before ``time_s``, else ``initial_nm``."""
+    torque_nm = initial_nm
+    for step in steps:
+        if step.at_s <= time_s:
+            torque_nm = step.torque_nm
+    return torque_nm
 
 
 @dataclass
@@ -230,7 +253,7 @@ class PlantNodes:
                 "VCU_Request",
                 {
                     "ShiftRequest": self.scenario.request_at(now_s),
-                    "DriverTorqueDemand_Nm": self.scenario.driver_torque_nm,
+                    "DriverTorqueDemand_Nm": self.scenario.driver_torque_at(now_s),
                 },
             )
             tx.set_values(

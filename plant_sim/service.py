@@ -51,7 +51,7 @@ from can_io.trafficlog import TrafficLog
 from plant_sim.driver import metric_config
 from plant_sim.faults import PlantFaultInjector
 from plant_sim.metrics import ShiftMetrics, compute_metrics, first_engaged_s
-from plant_sim.nodes import PLAYABLE_NODES, DriveScenario, PlantNodes, ShiftEvent
+from plant_sim.nodes import PLAYABLE_NODES, DriveScenario, PlantNodes, ShiftEvent, TorqueStep
 from plant_sim.params import ParameterError, PlantParams, load_params
 from plant_sim.plant import Plant
 
@@ -75,6 +75,7 @@ class Scenario:
     vehicle_speed_m_s: float = 8.0
     driver_torque_nm: float = 60.0
     shifts: tuple[ShiftEvent, ...] = (ShiftEvent(0.1, 2),)
+    torque_steps: tuple[TorqueStep, ...] = ()
 
     def __post_init__(self) -> None:
         if self.synchronizer not in ("spring", "cone"):
@@ -101,8 +102,20 @@ class Scenario:
                     f"scenario.shifts: each needs at_s >= 0 and gear 1 or 2, got {event}"
                 )
 
+        for step in self.torque_steps:
+            if not (
+                math.isfinite(step.at_s)
+                and step.at_s >= 0
+                and math.isfinite(step.torque_nm)
+                and abs(step.torque_nm) <= 300
+            ):
+                raise PlantServiceConfigError(
+                    "scenario.torque_steps: each needs at_s >= 0 and torque_nm in "
+                    f"[-300, 300] N·m, got {step}"
+                )
+
     def drive(self) -> DriveScenario:
-        return DriveScenario(self.driver_torque_nm, self.shifts)
+        return DriveScenario(self.driver_torque_nm, self.shifts, self.torque_steps)
 
 
 @dataclass(frozen=True)
@@ -153,6 +166,7 @@ _SCENARIO_KEYS: dict[str, type | tuple[type, ...]] = {
     "vehicle_speed_m_s": (int, float),
     "driver_torque_nm": (int, float),
     "shifts": list,
+    "torque_steps": list,
 }
 
 
@@ -176,6 +190,13 @@ def scenario_from_mapping(table: Mapping[str, Any]) -> Scenario:
                 f"scenario.shifts[{index}]: needs exactly the keys at_s and gear"
             )
         shifts.append(ShiftEvent(float(item["at_s"]), int(item["gear"])))
+    steps: list[TorqueStep] = []
+    for index, item in enumerate(table.get("torque_steps", [])):
+        if not isinstance(item, Mapping) or set(item) != {"at_s", "torque_nm"}:
+            raise PlantServiceConfigError(
+                f"scenario.torque_steps[{index}]: needs exactly the keys at_s and torque_nm"
+            )
+        steps.append(TorqueStep(float(item["at_s"]), float(item["torque_nm"])))
     defaults = Scenario()
     return Scenario(
         synchronizer=str(table.get("synchronizer", defaults.synchronizer)),
@@ -183,6 +204,7 @@ def scenario_from_mapping(table: Mapping[str, Any]) -> Scenario:
         vehicle_speed_m_s=float(table.get("vehicle_speed_m_s", defaults.vehicle_speed_m_s)),
         driver_torque_nm=float(table.get("driver_torque_nm", defaults.driver_torque_nm)),
         shifts=tuple(sorted(shifts, key=lambda e: e.at_s)),
+        torque_steps=tuple(sorted(steps, key=lambda e: e.at_s)),
     )
 
 
