@@ -12,9 +12,11 @@ import math
 from pathlib import Path
 from typing import Any
 
+from cosim.quality import shift_timing, shuffle_p2p_m_s2, tip_quality
 from cosim.run import CosimResult, CosimScenario, run_cosim
-from plant_sim.nodes import ShiftEvent
+from plant_sim.nodes import ShiftEvent, TorqueStep
 from plant_sim.params import ParameterError, load_params
+from plant_sim.service import ShiftResult
 from tcu.cli import UserError
 from tcu.config import STRATEGY_NAMES, TcuConfigError, load_config
 
@@ -24,6 +26,10 @@ HELP = (
     "python-can's virtual bus, lockstep by default; prints phases and shift KPIs"
 )
 
+
+# a tip-in or tip-out steps the driver's torque at this time; the run then lasts this long
+TIP_AT_S = 0.5
+TIP_DURATION_S = 2.0
 
 # the last request leaves the run this long to complete its shift (measured in the 121 s
 # demos: up to 1.5 s from the request to IN_GEAR with the spring synchronizer, 2.1 s with the
@@ -59,7 +65,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "free-running on the wall clock",
     )
     parser.add_argument(
-        "--duration", type=float, default=None, metavar="S", help="simulated time (default 1 s)"
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="simulated time (default 2 s)",
     )
     parser.add_argument(
         "--shift-every",
@@ -68,6 +78,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="request a shift every S seconds from 0.1 s, alternating gears, while the run "
         f"has {SHIFT_ROOM_S:g} s left to complete it (default: one shift at 0.1 s)",
+    )
+    parser.add_argument(
+        "--vehicle-speed",
+        type=float,
+        default=None,
+        metavar="M_S",
+        help="vehicle speed at the start (default 8 m/s, 12 m/s with --downshift)",
+    )
+    parser.add_argument(
+        "--driver-torque",
+        type=float,
+        default=None,
+        metavar="NM",
+        help="the driver's torque demand (default 60 N·m, 30 N·m with --downshift)",
+    )
+    tip = parser.add_mutually_exclusive_group()
+    tip.add_argument(
+        "--tip-in",
+        action="store_true",
+        help=f"no shift: the driver's torque steps from 0 to --driver-torque at {TIP_AT_S:g} s "
+        "in the starting gear",
+    )
+    tip.add_argument(
+        "--tip-out",
+        action="store_true",
+        help=f"no shift: the driver's torque steps from --driver-torque to 0 at {TIP_AT_S:g} s "
+        "in the starting gear",
     )
     parser.add_argument("--log", type=Path, help="write the bus traffic as a candump -L log")
     parser.add_argument("--plot", type=Path, help="write a PNG of the shift (like Fig. 12)")
@@ -78,9 +115,23 @@ def _scenario(args: argparse.Namespace) -> CosimScenario:
     base = CosimScenario.single_shift(
         downshift=args.downshift, synchronizer=args.synchronizer, strategy=args.strategy
     )
-    duration_s = args.duration if args.duration is not None else base.duration_s
+    tipping = args.tip_in or args.tip_out
+    if tipping and args.shift_every is not None:
+        raise UserError("--tip-in and --tip-out run without shifts: leave out --shift-every")
+    default_s = TIP_DURATION_S if tipping else base.duration_s
+    duration_s = args.duration if args.duration is not None else default_s
     if not (math.isfinite(duration_s) and 0.05 <= duration_s <= 3600):
         raise UserError(f"--duration must be in [0.05, 3600] s, got {duration_s}")
+    vehicle_speed_m_s = base.vehicle_speed_m_s
+    if args.vehicle_speed is not None:
+        vehicle_speed_m_s = args.vehicle_speed
+        if not (math.isfinite(vehicle_speed_m_s) and 1.0 <= vehicle_speed_m_s <= 30.0):
+            raise UserError(f"--vehicle-speed must be in [1, 30] m/s, got {vehicle_speed_m_s:g}")
+    driver_torque_nm = base.driver_torque_nm
+    if args.driver_torque is not None:
+        driver_torque_nm = args.driver_torque
+        if not (math.isfinite(driver_torque_nm) and 0.0 <= driver_torque_nm <= 250.0):
+            raise UserError(f"--driver-torque must be in [0, 250] N·m, got {driver_torque_nm:g}")
     shifts = base.shifts
     if args.shift_every is not None:
         if not (math.isfinite(args.shift_every) and args.shift_every >= 0.3):
@@ -98,13 +149,24 @@ def _scenario(args: argparse.Namespace) -> CosimScenario:
                 f"at {at_s:g} s and {SHIFT_ROOM_S:g} s to complete it), got {duration_s:g}"
             )
         shifts = tuple(events)
+    torque_steps: tuple[TorqueStep, ...] = ()
+    if tipping:
+        if duration_s < TIP_AT_S + 0.5:
+            raise UserError(
+                f"--tip-in and --tip-out need --duration of at least {TIP_AT_S + 0.5:g} s"
+            )
+        shifts = ()
+        step_to_nm = driver_torque_nm if args.tip_in else 0.0
+        torque_steps = (TorqueStep(TIP_AT_S, step_to_nm),)
+        driver_torque_nm = 0.0 if args.tip_in else driver_torque_nm
     return CosimScenario(
         synchronizer=base.synchronizer,
         strategy=base.strategy,
         initial_gear=base.initial_gear,
-        vehicle_speed_m_s=base.vehicle_speed_m_s,
-        driver_torque_nm=base.driver_torque_nm,
+        vehicle_speed_m_s=vehicle_speed_m_s,
+        driver_torque_nm=driver_torque_nm,
         shifts=shifts,
+        torque_steps=torque_steps,
         duration_s=duration_s,
         time_mode=args.time_mode,
     )
@@ -121,6 +183,8 @@ def result_document(result: CosimResult) -> dict[str, Any]:
             "strategy": calibration.strategy.engage,
             "time_mode": scenario.time_mode,
             "duration_s": scenario.duration_s,
+            "vehicle_speed_m_s": scenario.vehicle_speed_m_s,
+            "driver_torque_nm": scenario.driver_torque_nm,
             "shifts": [{"at_s": e.at_s, "gear": e.gear} for e in scenario.shifts],
         },
         "phases": [{"time_s": round(p.time_s, 6), "phase": p.phase.name} for p in result.phases],
@@ -128,14 +192,8 @@ def result_document(result: CosimResult) -> dict[str, Any]:
             {"time_s": round(t, 6), "fault_code": code.name} for t, code in result.tcu.fault_changes
         ],
         "phase_durations_s": {k: round(v, 6) for k, v in result.phase_durations_s().items()},
-        "shifts": [
-            {
-                "requested_at_s": s.requested_at_s,
-                "target_gear": s.target_gear,
-                **{k: _json_number(v) for k, v in s.metrics.as_dict().items()},
-            }
-            for s in result.shifts
-        ],
+        "shifts": [_shift_document(result, s) for s in result.shifts],
+        "torque_steps": [_tip_document(result, step) for step in scenario.torque_steps],
         "final": {
             "phase": result.tcu.node.phase.name,
             "fault_code": (
@@ -157,6 +215,31 @@ def result_document(result: CosimResult) -> dict[str, Any]:
     }
 
 
+def _shift_document(result: CosimResult, shift: ShiftResult) -> dict[str, Any]:
+    phases = [(p.time_s, p.phase) for p in result.phases]
+    timing = shift_timing(phases, shift.requested_at_s)
+    recorder = result.plant.nodes.recorder
+    shuffle = shuffle_p2p_m_s2(recorder.trace(), timing.in_gear_at_s) if recorder else math.nan
+    return {
+        "requested_at_s": shift.requested_at_s,
+        "target_gear": shift.target_gear,
+        **{k: _json_number(v) for k, v in shift.metrics.as_dict().items()},
+        "request_to_in_gear_s": _json_number(timing.request_to_in_gear_s),
+        "shuffle_p2p_m_s2": _json_number(shuffle),
+    }
+
+
+def _tip_document(result: CosimResult, step: TorqueStep) -> dict[str, Any]:
+    recorder = result.plant.nodes.recorder
+    quality = tip_quality(recorder.trace(), step.at_s) if recorder else None
+    return {
+        "at_s": step.at_s,
+        "torque_nm": step.torque_nm,
+        "jerk_max_m_s3": _json_number(quality.jerk_max_m_s3 if quality else math.nan),
+        "ringing_p2p_m_s2": _json_number(quality.ringing_p2p_m_s2 if quality else math.nan),
+    }
+
+
 def _json_number(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
@@ -167,7 +250,8 @@ def format_result(document: dict[str, Any]) -> str:
     scenario = document["scenario"]
     lines = [
         f"shift demo: {scenario['synchronizer']} synchronizer, strategy "
-        f"{scenario['strategy']}, {scenario['time_mode']}, {scenario['duration_s']:g} s",
+        f"{scenario['strategy']}, {scenario['time_mode']}, {scenario['duration_s']:g} s, "
+        f"{scenario['vehicle_speed_m_s']:g} m/s, driver {scenario['driver_torque_nm']:g} N·m",
         "",
         "phases and fault codes (TCU):",
     ]
@@ -188,9 +272,19 @@ def format_result(document: dict[str, Any]) -> str:
             f"  t_p  power interruption  {_ms(shift['t_p_s'])}",
             f"  max |jerk| whole shift   {_num(shift['jerk_max_m_s3'], 'm/s^3')}",
             f"  max |jerk| engagement    {_num(shift.get('jerk_engagement_max_m_s3'), 'm/s^3')}",
+            f"  request -> IN_GEAR       {_ms(shift['request_to_in_gear_s'])}",
+            f"  shuffle after IN_GEAR    {_num(shift['shuffle_p2p_m_s2'], 'm/s^2')} p-p",
             f"  W    shift-motor work    {_num(shift['work_j'], 'J')}",
             f"  sleeve impact speed      {_num(shift['impact_speed_m_s'], 'm/s')}",
             f"  synchronizer friction    {_num(shift['friction_work_j'], 'J')}",
+        ]
+    for step in document["torque_steps"]:
+        lines += [
+            "",
+            f"driver torque to {step['torque_nm']:g} N·m at {step['at_s'] * 1e3:.0f} ms "
+            "(plant-side):",
+            f"  max |jerk| after it      {_num(step['jerk_max_m_s3'], 'm/s^3')}",
+            f"  ringing once reached     {_num(step['ringing_p2p_m_s2'], 'm/s^2')} p-p",
         ]
     final = document["final"]
     sched = document["scheduler"]

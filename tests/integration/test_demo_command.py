@@ -42,3 +42,39 @@ def test_a_shift_requested_every_second_engages_every_time_and_ends_in_gear(
     assert document["final"] == {"phase": "IN_GEAR", "fault_code": "NONE", "engaged_gear": 2}
     codes = {entry["fault_code"] for entry in document["fault_codes"]}
     assert "SHIFT_REJECTED" not in codes
+
+
+def test_the_operating_point_is_the_one_asked_for() -> None:
+    scenario = demo._scenario(parsed("--vehicle-speed", "15", "--driver-torque", "100"))
+    assert (scenario.vehicle_speed_m_s, scenario.driver_torque_nm) == (15.0, 100.0)
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (("--vehicle-speed", "0"), r"--vehicle-speed must be in \[1, 30\] m/s, got 0"),
+        (("--vehicle-speed", "nan"), r"--vehicle-speed must be in"),
+        (("--driver-torque", "-5"), r"--driver-torque must be in \[0, 250\] N·m, got -5"),
+        (("--tip-in", "--shift-every", "1"), r"--tip-in and --tip-out run without shifts"),
+        (("--tip-out", "--duration", "0.6"), r"need --duration of at least 1 s"),
+    ],
+)
+def test_an_operating_point_out_of_range_is_refused_in_one_line(
+    argv: tuple[str, ...], message: str
+) -> None:
+    with pytest.raises(UserError, match=message):
+        demo._scenario(parsed(*argv))
+
+
+def test_a_tip_in_steps_the_drivers_torque_in_gear_without_a_shift() -> None:
+    scenario = demo._scenario(parsed("--tip-in", "--driver-torque", "80"))
+    assert scenario.shifts == () and scenario.driver_torque_nm == 0.0
+    assert [(s.at_s, s.torque_nm) for s in scenario.torque_steps] == [(demo.TIP_AT_S, 80.0)]
+    scenario = demo._scenario(parsed("--tip-out"))
+    assert scenario.driver_torque_nm == 60.0
+    assert [s.torque_nm for s in scenario.torque_steps] == [0.0]
+
+
+def test_tip_in_and_tip_out_exclude_each_other() -> None:
+    with pytest.raises(SystemExit):
+        parsed("--tip-in", "--tip-out")
