@@ -19,6 +19,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "tcu.commands.shift",
     "cosim.demo",  # needs the plant as well: lives in the co-simulation harness
     "cosim.soak_command",
+    "cosim.shift_grid",
     "tcu.commands.busload",
 )
 

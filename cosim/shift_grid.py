@@ -1,0 +1,382 @@
+"""``tcu shift-grid``: whole-shift quality over the operating points, offline and in parallel.
+
+Every point is one shift (up from gear 1, or down from gear 2) at a vehicle speed and driver
+torque, with one synchronizer, run bus-free with the bus's timing and encoding
+(:func:`cosim.offline.run_offline`); the figures are the demo's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import itertools
+import json
+import math
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from cosim.offline import run_offline
+from cosim.quality import shift_timing, shuffle_p2p_m_s2
+from cosim.run import CosimScenario
+from plant_sim.nodes import ShiftEvent
+from plant_sim.params import ParameterError, PlantParams, load_params, with_overrides
+from tcu.cli import UserError
+from tcu.config import TcuConfig, TcuConfigError, load_config
+
+NAME = "shift-grid"
+HELP = (
+    "run shifts over a grid of operating points (direction, vehicle speed, driver torque, "
+    "synchronizer) offline in parallel; prints whole-shift jerk, t_p, request -> IN_GEAR "
+    "and shuffle per point"
+)
+
+SPEEDS_M_S = (5.0, 10.0, 15.0)
+TRADEOFF_SPEED_M_S = 10.0
+TORQUES_NM = (20.0, 60.0, 100.0)
+REQUEST_AT_S = 0.1
+DURATION_S = 2.5  # the slowest shift (cone, 100 N·m) and the shuffle window after it
+
+
+@dataclass(frozen=True)
+class GridPoint:
+    direction: str  # "up" (1 -> 2) or "down" (2 -> 1)
+    vehicle_speed_m_s: float
+    driver_torque_nm: float
+    synchronizer: str
+
+    def scenario(self) -> CosimScenario:
+        up = self.direction == "up"
+        return CosimScenario(
+            synchronizer=self.synchronizer,
+            initial_gear=1 if up else 2,
+            vehicle_speed_m_s=self.vehicle_speed_m_s,
+            driver_torque_nm=self.driver_torque_nm,
+            shifts=(ShiftEvent(REQUEST_AT_S, 2 if up else 1),),
+            duration_s=DURATION_S,
+        )
+
+
+@dataclass(frozen=True)
+class GridRow:
+    point: GridPoint
+    engaged: bool
+    jerk_max_m_s3: float
+    jerk_engagement_max_m_s3: float
+    t_p_s: float
+    t_s_s: float
+    request_to_in_gear_s: float
+    shuffle_p2p_m_s2: float
+
+    def as_dict(self) -> dict[str, Any]:
+        row = asdict(self)
+        row.update(row.pop("point"))
+        return {
+            k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+            for k, v in row.items()
+        }
+
+
+def grid_points(
+    directions: Sequence[str] = ("up", "down"),
+    speeds_m_s: Sequence[float] = SPEEDS_M_S,
+    torques_nm: Sequence[float] = TORQUES_NM,
+    synchronizers: Sequence[str] = ("spring", "cone"),
+) -> list[GridPoint]:
+    return [
+        GridPoint(d, v, t, s)
+        for s, d, v, t in itertools.product(synchronizers, directions, speeds_m_s, torques_nm)
+    ]
+
+
+def run_point(point: GridPoint, calibration: TcuConfig, params: PlantParams) -> GridRow:
+    result = run_offline(point.scenario(), calibration, params)
+    nan = math.nan
+    if not result.shifts:
+        return GridRow(point, False, nan, nan, nan, nan, nan, nan)
+    metrics = result.shifts[0][2]
+    timing = shift_timing(result.phases, REQUEST_AT_S)
+    shuffle = shuffle_p2p_m_s2(result.recorder.trace(), timing.in_gear_at_s)
+    return GridRow(
+        point,
+        metrics.engaged,
+        metrics.jerk_max_m_s3,
+        metrics.jerk_engagement_max_m_s3,
+        metrics.t_p_s,
+        metrics.t_s_s,
+        timing.request_to_in_gear_s,
+        shuffle,
+    )
+
+
+def _run_one(job: tuple[GridPoint, TcuConfig, PlantParams]) -> GridRow:
+    return run_point(*job)
+
+
+def run_grid(
+    points: Sequence[GridPoint], calibration: TcuConfig, params: PlantParams, workers: int
+) -> list[GridRow]:
+    jobs = [(p, calibration, params) for p in points]
+    if workers <= 1:
+        return [_run_one(job) for job in jobs]
+    with ProcessPoolExecutor(workers) as pool:
+        return list(pool.map(_run_one, jobs))
+
+
+def format_table(rows: Sequence[GridRow]) -> str:
+    lines = [
+        "sync    dir   v m/s  T N·m  engaged  jerk m/s³  eng. jerk  t_p ms  req->IN_GEAR ms  "
+        "shuffle m/s²"
+    ]
+
+    def num(value: float, scale: float = 1.0, fmt: str = "8.2f") -> str:
+        return f"{value * scale:{fmt}}" if math.isfinite(value) else "       -"
+
+    for r in rows:
+        p = r.point
+        lines.append(
+            f"{p.synchronizer:<7} {p.direction:<4} {p.vehicle_speed_m_s:6.1f} "
+            f"{p.driver_torque_nm:6.0f}  {'yes' if r.engaged else 'NO ':<7} "
+            f"{num(r.jerk_max_m_s3, fmt='9.2f')}  {num(r.jerk_engagement_max_m_s3, fmt='9.2f')} "
+            f"{num(r.t_p_s, 1e3, '7.0f')}  {num(r.request_to_in_gear_s, 1e3, '15.0f')}  "
+            f"{num(r.shuffle_p2p_m_s2, fmt='12.3f')}"
+        )
+    finite = [r.jerk_max_m_s3 for r in rows if math.isfinite(r.jerk_max_m_s3)]
+    engaged = sum(r.engaged for r in rows)
+    lines.append(
+        f"{engaged} of {len(rows)} engaged; whole-shift jerk max "
+        f"{max(finite) if finite else math.nan:.2f} m/s³"
+    )
+    return "\n".join(lines)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--config", type=Path, help="TCU calibration TOML (default: tcu/data/tcu_default.toml)"
+    )
+    parser.add_argument(
+        "--plant-params", type=Path, help="plant parameter TOML (default: the shipped set)"
+    )
+    parser.add_argument(
+        "--plant-scale",
+        action="append",
+        default=[],
+        metavar="KEY=FACTOR",
+        help="scale one plant parameter (e.g. powertrain.half_shaft_stiffness_nm_rad=0.7); "
+        "repeatable",
+    )
+    parser.add_argument(
+        "--synchronizer",
+        choices=("spring", "cone", "both"),
+        default="both",
+        help="which synchronizers to run (default both)",
+    )
+    parser.add_argument(
+        "--workers", type=int, default=2, help="processes running points (default 2)"
+    )
+    parser.add_argument(
+        "--jerk-sweep",
+        metavar="LIST",
+        help="instead of the grid: the comfort-sport trade-off, the shift's torque phases at "
+        "each of these vehicle jerks (torque_shaping.shift_jerk_max_m_s3, comma-separated, "
+        f"m/s³) over the points at {TRADEOFF_SPEED_M_S:g} m/s, up and down",
+    )
+    parser.add_argument("--json", action="store_true", help="print the rows as JSON")
+    parser.add_argument(
+        "--out", type=Path, help="also write the rows (grid.json) and a plot (grid.png) here"
+    )
+
+
+def _params(args: argparse.Namespace) -> PlantParams:
+    try:
+        params = load_params(args.plant_params)
+        overrides: dict[str, float] = {}
+        for item in args.plant_scale:
+            key, sep, factor_text = item.partition("=")
+            if not sep:
+                raise UserError(f"--plant-scale expects KEY=FACTOR, got {item!r}")
+            try:
+                factor = float(factor_text)
+            except ValueError:
+                raise UserError(
+                    f"--plant-scale {key}: factor {factor_text!r} is not a number"
+                ) from None
+            if not (math.isfinite(factor) and factor > 0.0):
+                raise UserError(f"--plant-scale {key}: factor must be > 0, got {factor_text}")
+            value = params.get(key)
+            if not isinstance(value, int | float) or isinstance(value, bool):
+                raise UserError(f"--plant-scale {key}: not a numeric parameter")
+            overrides[key] = float(value) * factor
+        return with_overrides(params, overrides) if overrides else params
+    except ParameterError as exc:
+        raise UserError(str(exc)) from None
+
+
+def run(args: argparse.Namespace) -> int:
+    if not 1 <= args.workers <= 64:
+        raise UserError(f"--workers must be in [1, 64], got {args.workers}")
+    try:
+        calibration = load_config(args.config)
+    except TcuConfigError as exc:
+        raise UserError(str(exc)) from None
+    params = _params(args)
+    if args.out is not None:
+        try:
+            args.out.mkdir(parents=True, exist_ok=True)
+            probe = args.out / "grid.json"
+            probe.write_text("")
+        except OSError as exc:
+            raise UserError(f"--out {args.out}: cannot write there ({exc.strerror})") from None
+    synchronizers = ("spring", "cone") if args.synchronizer == "both" else (args.synchronizer,)
+    if args.jerk_sweep is not None:
+        return _run_tradeoff(args, calibration, params, synchronizers)
+    rows = run_grid(grid_points(synchronizers=synchronizers), calibration, params, args.workers)
+    documents = [r.as_dict() for r in rows]
+    if args.json:
+        print(json.dumps({"rows": documents}, indent=2))
+    else:
+        print(format_table(rows))
+    if args.out is not None:
+        (args.out / "grid.json").write_text(json.dumps({"rows": documents}, indent=2) + "\n")
+        write_plot(rows, args.out / "grid.png")
+    return 0
+
+
+def write_plot(rows: Sequence[GridRow], path: Path) -> None:
+    """Whole-shift jerk and request -> IN_GEAR per point, one panel per synchronizer."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    synchronizers = sorted({r.point.synchronizer for r in rows})
+    fig, axes = plt.subplots(
+        2, len(synchronizers), figsize=(6 * len(synchronizers), 6), squeeze=False
+    )
+    for column, sync in enumerate(synchronizers):
+        mine = [r for r in rows if r.point.synchronizer == sync]
+        labels = [
+            f"{r.point.direction} {r.point.vehicle_speed_m_s:g}/{r.point.driver_torque_nm:g}"
+            for r in mine
+        ]
+        x = range(len(mine))
+        axes[0][column].bar(x, [r.jerk_max_m_s3 for r in mine])
+        axes[0][column].axhline(10.0, color="r", linestyle="--", linewidth=1)
+        axes[0][column].set_title(f"{sync}: whole-shift max |jerk| (m/s³)")
+        axes[1][column].bar(x, [r.request_to_in_gear_s for r in mine])
+        axes[1][column].set_title(f"{sync}: request -> IN_GEAR (s)")
+        for row in (0, 1):
+            axes[row][column].set_xticks(list(x), labels, rotation=90, fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _jerk_values(text: str) -> list[float]:
+    try:
+        values = [float(item) for item in text.split(",") if item.strip()]
+    except ValueError:
+        raise UserError(f"--jerk-sweep expects numbers separated by commas, got {text!r}") from None
+    if not values:
+        raise UserError("--jerk-sweep needs at least one value")
+    return values
+
+
+def _with_shift_jerk(calibration: TcuConfig, jerk_m_s3: float) -> TcuConfig:
+    try:
+        shaping = dataclasses.replace(calibration.torque_shaping, shift_jerk_max_m_s3=jerk_m_s3)
+    except TcuConfigError as exc:
+        raise UserError(f"--jerk-sweep: {exc}") from None
+    return dataclasses.replace(calibration, torque_shaping=shaping)
+
+
+def _median(values: Sequence[float]) -> float:
+    finite = sorted(v for v in values if math.isfinite(v))
+    return finite[len(finite) // 2] if finite else math.nan
+
+
+def _run_tradeoff(
+    args: argparse.Namespace,
+    calibration: TcuConfig,
+    params: PlantParams,
+    synchronizers: Sequence[str],
+) -> int:
+    values = _jerk_values(args.jerk_sweep)
+    calibrations = [_with_shift_jerk(calibration, v) for v in values]
+    points = grid_points(speeds_m_s=(TRADEOFF_SPEED_M_S,), synchronizers=synchronizers)
+    jobs = [(p, c, params) for c in calibrations for p in points]
+    if args.workers <= 1:
+        rows = [_run_one(job) for job in jobs]
+    else:
+        with ProcessPoolExecutor(args.workers) as pool:
+            rows = list(pool.map(_run_one, jobs))
+    summary: list[dict[str, Any]] = []
+    for index, value in enumerate(values):
+        mine = rows[index * len(points) : (index + 1) * len(points)]
+        for sync in synchronizers:
+            ours = [r for r in mine if r.point.synchronizer == sync]
+            summary.append(
+                {
+                    "shift_jerk_max_m_s3": value,
+                    "synchronizer": sync,
+                    "engaged": sum(r.engaged for r in ours),
+                    "points": len(ours),
+                    "t_p_median_s": _median([r.t_p_s for r in ours]),
+                    "jerk_median_m_s3": _median([r.jerk_max_m_s3 for r in ours]),
+                    "jerk_max_m_s3": max(r.jerk_max_m_s3 for r in ours),
+                    "request_to_in_gear_median_s": _median([r.request_to_in_gear_s for r in ours]),
+                }
+            )
+    if args.json:
+        print(json.dumps({"tradeoff": summary, "rows": [r.as_dict() for r in rows]}, indent=2))
+    else:
+        print(
+            "shift jerk m/s³  sync    engaged  t_p ms (median)  jerk m/s³ (median, max)  "
+            "req->IN_GEAR ms (median)"
+        )
+        for item in summary:
+            print(
+                f"{item['shift_jerk_max_m_s3']:15g}  {item['synchronizer']:<7} "
+                f"{item['engaged']:>3}/{item['points']:<4} {item['t_p_median_s'] * 1e3:15.0f}  "
+                f"{item['jerk_median_m_s3']:10.2f} {item['jerk_max_m_s3']:10.2f}  "
+                f"{item['request_to_in_gear_median_s'] * 1e3:24.0f}"
+            )
+    if args.out is not None:
+        document = {"tradeoff": summary, "rows": [r.as_dict() for r in rows]}
+        (args.out / "tradeoff.json").write_text(json.dumps(document, indent=2) + "\n")
+        _write_tradeoff_plot(summary, synchronizers, args.out / "tradeoff.png")
+    return 0
+
+
+def _write_tradeoff_plot(
+    summary: Sequence[dict[str, Any]], synchronizers: Sequence[str], path: Path
+) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for sync in synchronizers:
+        ours = [item for item in summary if item["synchronizer"] == sync]
+        ax.plot(
+            [item["t_p_median_s"] for item in ours],
+            [item["jerk_median_m_s3"] for item in ours],
+            marker="o",
+            label=sync,
+        )
+        for item in ours:
+            ax.annotate(
+                f"{item['shift_jerk_max_m_s3']:g}",
+                (item["t_p_median_s"], item["jerk_median_m_s3"]),
+                fontsize=7,
+            )
+    ax.set_xlabel("t_p, median (s)")
+    ax.set_ylabel("whole-shift max |jerk|, median (m/s³)")
+    ax.set_title("comfort - sport: the torque phases' vehicle jerk")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

@@ -1,0 +1,82 @@
+"""`tcu shift-grid`: its arguments, checked before the run, and one point of the grid."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import pytest
+
+from cosim import shift_grid
+from plant_sim.params import load_params
+from tcu.cli import UserError
+from tcu.config import TcuConfig
+
+
+def parsed(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    shift_grid.add_arguments(parser)
+    return parser.parse_args(list(argv))
+
+
+def test_the_grid_covers_both_directions_three_speeds_three_torques_and_both_synchronizers() -> (
+    None
+):
+    points = shift_grid.grid_points()
+    assert len(points) == 2 * 3 * 3 * 2
+    assert {p.direction for p in points} == {"up", "down"}
+    assert {p.vehicle_speed_m_s for p in points} == {5.0, 10.0, 15.0}
+    assert {p.driver_torque_nm for p in points} == {20.0, 60.0, 100.0}
+    assert {p.synchronizer for p in points} == {"spring", "cone"}
+
+
+def test_a_scaled_plant_parameter_is_the_shipped_value_times_the_factor() -> None:
+    params = shift_grid._params(
+        parsed("--plant-scale", "powertrain.half_shaft_stiffness_nm_rad=0.7")
+    )
+    shipped = load_params().powertrain.half_shaft_stiffness_nm_rad
+    assert params.powertrain.half_shaft_stiffness_nm_rad == pytest.approx(0.7 * shipped)
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (("--plant-scale", "powertrain.half_shaft_stiffness_nm_rad"), r"expects KEY=FACTOR"),
+        (("--plant-scale", "powertrain.half_shaft_stiffness_nm_rad=soft"), r"is not a number"),
+        (("--plant-scale", "powertrain.half_shaft_stiffness_nm_rad=-1"), r"factor must be > 0"),
+        (("--plant-scale", "powertrain.no_such_key=2"), r"no_such_key"),
+        (("--plant-scale", "sim.integrator=2"), r"not a numeric parameter"),
+    ],
+)
+def test_a_bad_plant_scale_is_refused_in_one_line(argv: tuple[str, ...], message: str) -> None:
+    with pytest.raises(UserError, match=message):
+        shift_grid._params(parsed(*argv))
+
+
+def test_an_unwritable_output_directory_is_refused_before_the_run(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(UserError, match=r"--out .*cannot write there"):
+        shift_grid.run(parsed("--out", str(blocker / "sub")))
+
+
+@pytest.mark.parametrize("text", ["", "fast", "3,,x"])
+def test_a_bad_jerk_sweep_is_refused_in_one_line(text: str) -> None:
+    with pytest.raises(UserError, match=r"--jerk-sweep"):
+        shift_grid._jerk_values(text)
+
+
+def test_a_jerk_out_of_the_calibrations_range_is_refused_naming_the_key() -> None:
+    with pytest.raises(UserError, match=r"torque_shaping\.shift_jerk_max_m_s3"):
+        shift_grid._with_shift_jerk(TcuConfig(), 0.0)
+
+
+def test_one_point_engages_and_reports_every_figure() -> None:
+    point = shift_grid.GridPoint("up", 10.0, 60.0, "spring")
+    row = shift_grid.run_point(point, TcuConfig(), load_params())
+    assert row.engaged
+    for value in (row.jerk_max_m_s3, row.t_p_s, row.request_to_in_gear_s, row.shuffle_p2p_m_s2):
+        assert math.isfinite(value) and value > 0.0
+    document = row.as_dict()
+    assert document["direction"] == "up" and document["engaged"] is True
