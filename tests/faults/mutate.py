@@ -61,6 +61,31 @@ MUTANTS = (
         "0.0 if reached else math.copysign(self.butt_torque_nm, target_rad_s)",
         "0.0",
     ),
+    # ---- comfort: the torque phases, the unloaded disengagement, active damping
+    Mutant(
+        "disengage_at_commanded_zero_torque",
+        "tcu/sequencer/sequencer.py",
+        "if torque_command_nm == 0.0 and reported_ok and unloaded and held:",
+        "if torque_command_nm == 0.0 and reported_ok:",
+    ),
+    Mutant(
+        "damping_never_applied",
+        "tcu/control/driveline.py",
+        "torque_nm = -s.damping_gain_nm_s_rad * twist_rate_rad_s",
+        "torque_nm = 0.0",
+    ),
+    Mutant(
+        "damping_with_the_twist",
+        "tcu/control/driveline.py",
+        "torque_nm = -s.damping_gain_nm_s_rad * twist_rate_rad_s",
+        "torque_nm = s.damping_gain_nm_s_rad * twist_rate_rad_s",
+    ),
+    Mutant(
+        "torque_phases_at_the_plain_ramp_rate",
+        "tcu/core.py",
+        "torque_rate_limit_nm_s(self.config, ratio, jerk) if ratio else self.ramp_rate_nm_s",
+        "self.ramp_rate_nm_s",
+    ),
     # ---- requests during a shift (tcu/sequencer/table.py)
     Mutant(
         "request_during_a_shift_refused",
@@ -316,6 +341,8 @@ def main(argv: list[str] | None = None) -> int:
             "tests/tcu/test_tooth_butt.py",
             "tests/tcu/test_disengage_and_resync.py",
             "tests/tcu/test_tcu_strategies.py",
+            "tests/tcu/test_driveline.py",
+            "tests/integration/test_shift_quality.py",
             "tests/faults/test_fault_catalogue.py",
             "tests/faults/test_guard_backstop.py",
         ],

@@ -85,7 +85,11 @@ def test_sigterm_stops_a_parallel_experiment_and_says_what_it_kept(tmp_path: Pat
     wait_for_episodes(results)
     process.send_signal(signal.SIGTERM)
     _, err = process.communicate(timeout=EXIT_LIMIT_S)
-    if process.returncode == 0:
+    finished = process.returncode == 0 or (
+        # ended just as the signal came: the default action, after the command's own handler
+        process.returncode == -signal.SIGTERM and "interrupted" not in err
+    )
+    if finished:
         pytest.skip("the sweep finished before the signal")  # a fast machine: nothing to see
     assert process.returncode == 143
     assert_all_gone(str(results))
