@@ -185,7 +185,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--json", action="store_true", help="print the rows as JSON")
     parser.add_argument(
-        "--out", type=Path, help="also write the rows (grid.json) and a plot (grid.png) here"
+        "--out",
+        type=Path,
+        help="also write the rows and a plot here: grid.json and grid.png (with --jerk-sweep: "
+        "tradeoff.json and tradeoff.png)",
     )
 
 
@@ -225,8 +228,9 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         try:
             args.out.mkdir(parents=True, exist_ok=True)
-            probe = args.out / "grid.json"
+            probe = args.out / ".shift-grid-probe"
             probe.write_text("")
+            probe.unlink()
         except OSError as exc:
             raise UserError(f"--out {args.out}: cannot write there ({exc.strerror})") from None
     synchronizers = ("spring", "cone") if args.synchronizer == "both" else (args.synchronizer,)

@@ -100,8 +100,6 @@ class LimitsConfig(_Section):
     shift_force_max_n: float = _num(300.0, 1.0, 2000.0, "N")
     motor_torque_max_nm: float = _num(250.0, 1.0, 2000.0, "N·m")
     motor_speed_max_rad_s: float = _num(1200.0, 10.0, 5000.0, "rad/s")
-    # the inverter's power limit: above limit/torque the motor's torque falls with speed
-    motor_power_max_w: float = _num(90_000.0, 100.0, 2e6, "W")
 
 
 @dataclass(frozen=True, slots=True)

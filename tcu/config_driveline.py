@@ -57,12 +57,17 @@ class TorqueShapingConfig(_Section):
     # the twist rate is washed out with this time constant (a tyre's slip, a wrong wheel
     # radius give it a steady part that is no oscillation)
     damping_washout_s: float = _num(0.3, 0.01, 10.0, "s")
+    # once the reduction's S-curve is at zero the washout is this fast: a steady damping torque
+    # there (a washout still biased by the last engagement's ringing) would hold the shafts
+    # wound and the sleeve in gear
+    damping_unload_washout_s: float = _num(0.05, 0.01, 10.0, "s")
     # and smoothed with this one (the vehicle speed comes every 10 ms in 0.01 m/s steps)
     damping_filter_s: float = _num(0.004, 0.0, 0.1, "s")
 
     def _check(self) -> None:
-        if self.damping_filter_s >= self.damping_washout_s:
-            raise TcuConfigError(
-                "torque_shaping.damping_filter_s must be below torque_shaping.damping_washout_s "
-                f"({self.damping_washout_s:g} s)"
-            )
+        for key in ("damping_washout_s", "damping_unload_washout_s"):
+            if self.damping_filter_s >= getattr(self, key):
+                raise TcuConfigError(
+                    f"torque_shaping.damping_filter_s must be below torque_shaping.{key} "
+                    f"({getattr(self, key):g} s)"
+                )

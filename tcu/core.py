@@ -383,7 +383,12 @@ class TcuCore:
         ratio = self.ratios.get(seq.engaged_gear)
         in_gear = seq.phase in _TORQUE_PHASES
         if ratio is not None and in_gear and valid.speed and valid.vehicle:
-            obs.update_twist(inputs.output_shaft_speed_rad_s, inputs.vehicle_speed_m_s, ratio, dt_s)
+            shaping = self.config.torque_shaping
+            unloading = seq.phase is P.TORQUE_REDUCTION and self.shaper.at(0.0)
+            washout_s = shaping.damping_unload_washout_s if unloading else shaping.damping_washout_s
+            obs.update_twist(
+                inputs.output_shaft_speed_rad_s, inputs.vehicle_speed_m_s, ratio, dt_s, washout_s
+            )
             d = self.config.driveline
             # the motor side turning with the wheels, at the vehicle's acceleration
             wheel_accel_rad_s2 = inputs.vehicle_accel_m_s2 / d.wheel_radius_m

@@ -127,9 +127,15 @@ class DrivelineObserver:
         return self.transmitted_nm
 
     def update_twist(
-        self, output_shaft_rad_s: float, vehicle_speed_m_s: float, ratio: float, dt_s: float
+        self,
+        output_shaft_rad_s: float,
+        vehicle_speed_m_s: float,
+        ratio: float,
+        dt_s: float,
+        washout_s: float | None = None,
     ) -> float:
-        """Step the twist-rate filter one cycle in the gear with ``ratio``."""
+        """Step the twist-rate filter one cycle in the gear with ``ratio`` (``washout_s``: this
+        cycle's washout time constant, default the calibration's)."""
         wheel_rad_s = vehicle_speed_m_s / self.wheel_radius_m
         raw = ratio * (output_shaft_rad_s - self.final_drive_ratio * wheel_rad_s)
         if ratio != self._ratio or math.isnan(self._twist_mean_rad_s):
@@ -138,7 +144,8 @@ class DrivelineObserver:
             self._ratio = ratio
             self._twist_mean_rad_s = 0.0
             self.twist_rate_rad_s = 0.0
-        self._twist_mean_rad_s += (raw - self._twist_mean_rad_s) * min(1.0, dt_s / self.washout_s)
+        washout_s = self.washout_s if washout_s is None else washout_s
+        self._twist_mean_rad_s += (raw - self._twist_mean_rad_s) * min(1.0, dt_s / washout_s)
         washed = raw - self._twist_mean_rad_s
         smooth = min(1.0, dt_s / self.filter_s) if self.filter_s > 0.0 else 1.0
         self.twist_rate_rad_s += (washed - self.twist_rate_rad_s) * smooth

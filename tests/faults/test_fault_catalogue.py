@@ -361,13 +361,14 @@ CASES = [
     ),
     Case(
         # the sleeve comes out of the unloaded gear even at 30 N; the engagement cannot be
-        # pushed through: ENGAGE_TIMEOUT, the retry's too, then back into the old gear
+        # pushed through: ENGAGE_TIMEOUT, the retry's too, then the abort to the old gear, which
+        # the weak push may not get in either (then SAFE_NEUTRAL)
         "actuator_weak",
         _plant("actuator_weak", P.DISENGAGE, 0.0, value=30.0),
         frozenset({F.ENGAGE_TIMEOUT}),
         # a weakened disengagement takes up to 0.1 s longer to reach neutral
         at_phase(P.ENGAGE) - at_phase(P.DISENGAGE) + SEQ.engage_budget_s + 0.1 + LATENCY_S,
-        _old_gear,
+        _shift_ends_documented,
         CosimScenario(duration_s=4.0),
     ),
     Case(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -50,6 +51,29 @@ def test_defaults_without_a_file() -> None:
 
 def test_shipped_default_toml_equals_the_defaults() -> None:
     assert load_config(DEFAULT_CONFIG_PATH) == TcuConfig()
+
+
+def test_shipped_default_toml_lists_every_key() -> None:
+    with DEFAULT_CONFIG_PATH.open("rb") as handle:
+        document = tomllib.load(handle)
+
+    def keys(obj: object, path: tuple[str, ...]) -> set[tuple[str, ...]]:
+        found: set[tuple[str, ...]] = set()
+        for f in dataclasses.fields(obj):  # type: ignore[arg-type]
+            value = getattr(obj, f.name)
+            if dataclasses.is_dataclass(value):
+                found |= keys(value, (*path, f.name))
+            else:
+                found.add((*path, f.name))
+        return found
+
+    def listed(table: dict, path: tuple[str, ...]) -> set[tuple[str, ...]]:
+        found: set[tuple[str, ...]] = set()
+        for key, value in table.items():
+            found |= listed(value, (*path, key)) if isinstance(value, dict) else {(*path, key)}
+        return found
+
+    assert keys(TcuConfig(), ()) - listed(document, ()) == set()
 
 
 def test_config_is_frozen() -> None:
