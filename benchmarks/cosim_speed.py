@@ -1,7 +1,7 @@
 """Lockstep co-simulation speed: simulated seconds per wall second for one full shift, the TCU
 service and the plant service together in one process on python-can's virtual bus
-(:func:`cosim.run.run_cosim` with ``CosimScenario.single_shift()``: a 1 → 2 upshift requested at
-0.1 s, 1 s simulated).
+(:func:`cosim.run.run_cosim` with ``CosimScenario.single_shift()`` cut to 1 s: a 1 → 2 upshift
+requested at 0.1 s, 1 s simulated, as in the earlier results).
 
 Baselines: real time (1 simulated s per wall s, what a HIL rig gives) and the bus-free
 reference run (:func:`cosim.offline.run_offline`: the same TCU core and plant coupled directly
@@ -14,6 +14,7 @@ Standalone: ``.venv/bin/python -m benchmarks.cosim_speed [--quick]``
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 import time
@@ -28,10 +29,15 @@ from benchmarks.report import (
     single,
 )
 
+SIMULATED_S = 1.0  # the shift itself; the results since the start are for this length
+
 _FIRST_CALL = (
     "import time; t0=time.perf_counter();"
     "from cosim.run import run_cosim, CosimScenario;"
-    "t1=time.perf_counter(); run_cosim(CosimScenario.single_shift()); t2=time.perf_counter();"
+    "import dataclasses;"
+    "t1=time.perf_counter();"
+    "run_cosim(dataclasses.replace(CosimScenario.single_shift(), duration_s=1.0));"
+    "t2=time.perf_counter();"
     "print(t1-t0, t2-t1)"
 )
 
@@ -49,7 +55,7 @@ def run(quick: bool) -> list[BenchResult]:
         import_s, first_s = (float(v) for v in done.stdout.split()[-2:])
         figures.append(single("fresh process: import cosim.run", "info", import_s, "s"))
         figures.append(single("fresh process: first run (numba cache load)", "info", first_s, "s"))
-    scenario = CosimScenario.single_shift()
+    scenario = dataclasses.replace(CosimScenario.single_shift(), duration_s=SIMULATED_S)
     result = run_cosim(scenario)  # warm-up
     repeats = 1 if quick else 5
     run_offline(scenario)  # warm-up
@@ -93,8 +99,8 @@ def run(quick: bool) -> list[BenchResult]:
         name="cosim_lockstep",
         title=f"lockstep co-simulation, TCU + plant on the virtual bus, {sim_s:g} s single shift",
         baseline="real time (1.0) and the bus-free reference coupling (run_offline)",
-        method=f"wall time of run_cosim(CosimScenario.single_shift()), {repeats} warm runs "
-        "interleaved with the bus-free run",
+        method=f"wall time of run_cosim(single_shift cut to {SIMULATED_S:g} s), "
+        f"{repeats} warm runs interleaved with the bus-free run",
         figures=figures,
         ratios=[
             ratio("faster than real time", bus.value, 1.0, "> 1: faster than a HIL rig"),

@@ -36,8 +36,8 @@ from tcu.types import ActuatorState, ShiftPhase
 
 pytestmark = pytest.mark.timeout(900)
 
-DURATION_S = 0.6
-"""Simulated time of both runs: ENGAGE of the shift requested at 0.1 s starts near 0.46 s."""
+DURATION_S = 0.9
+"""Simulated time of both runs: ENGAGE of the shift requested at 0.1 s starts near 0.65 s."""
 ACTUATOR_COMMAND_TIMEOUT_TICKS = 10
 """The actuator's TCU_ShiftCmd timeout: 10 x its 1 ms cycle (docs/faults.md)."""
 LOCKSTEP_TRANSPORT_TICKS = 2

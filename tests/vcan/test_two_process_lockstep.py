@@ -51,8 +51,8 @@ from cosim.run import CosimResult, CosimScenario, run_cosim
 # when the plant's compiled kernel is not cached for the guest's CPU yet.
 pytestmark = pytest.mark.timeout(900)
 
-DURATION_S = 0.8
-"""Simulated time of the run: the shift requested at 0.1 s is back IN_GEAR by about 0.7 s."""
+DURATION_S = 1.1
+"""Simulated time of the run: the shift requested at 0.1 s is back IN_GEAR by about 0.93 s."""
 TICK_S = 0.001
 TICKS = round(DURATION_S / TICK_S)
 KPI_REL_TOLERANCE = 0.05
