@@ -153,7 +153,7 @@ class SequencerConfig(_Section):
     # moving sleeve. A real sleeve stopped by teeth slows within the frame (measured in the
     # healthy soak: at most 0.40 of that distance, 0.5 with constant deceleration over 1 ms
     # and no jitter); the still episode that starts there is judged with the free impulse
-    frozen_position_dead_stop_speed_m_s: float = _num(0.2, 0.0, 10.0, "m/s")
+    frozen_position_dead_stop_speed_m_s: float = _num(0.1, 0.0, 10.0, "m/s")
     frozen_position_dead_stop_travel: float = _num(0.5, 0.0, 10.0, "")
     # SAC_Status reporting more force than was commanded, or force the other way, shows an
     # older state than the commands (frames delayed) or an actuator pushing on its own: its
