@@ -31,10 +31,10 @@ HELP = (
 TIP_AT_S = 0.5
 TIP_DURATION_S = 2.0
 
-# the last request leaves the run this long to complete its shift (measured in the 121 s
-# demos: up to 1.5 s from the request to IN_GEAR with the spring synchronizer, 2.1 s with the
-# cone, whose blocking phase at 17 m/s is slow and butts)
-SHIFT_ROOM_S = 2.5
+# the last request leaves the run this long to complete its shift (the healthy soak at
+# 49a5c06: request -> IN_GEAR at most 1.54 s with the spring synchronizer, 2.61 s with the
+# cone, whose blocking phase at speed is slow and butts)
+SHIFT_ROOM_S = 3.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -27,17 +27,19 @@ def test_requests_alternate_gears_and_leave_the_last_one_room_to_complete() -> N
 
 
 def test_a_run_too_short_for_any_shift_is_refused_with_the_duration_it_needs() -> None:
-    with pytest.raises(UserError, match=r"--duration of at least 2\.6 s"):
+    with pytest.raises(UserError, match=r"--duration of at least 3\.1 s"):
         demo._scenario(parsed("--duration", "1", "--shift-every", "1"))
 
 
 def test_a_shift_requested_every_second_engages_every_time_and_ends_in_gear(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    code = demo.run(parsed("--duration", "9", "--shift-every", "1", "--json"))
+    argv = ("--duration", "9", "--shift-every", "1")
+    requested = len(demo._scenario(parsed(*argv)).shifts)
+    code = demo.run(parsed(*argv, "--json"))
     document = json.loads(capsys.readouterr().out)
     assert code == 0
-    assert len(document["shifts"]) == 7
+    assert requested >= 5 and len(document["shifts"]) == requested
     assert all(shift["engaged"] for shift in document["shifts"])
     assert document["final"] == {"phase": "IN_GEAR", "fault_code": "NONE", "engaged_gear": 2}
     codes = {entry["fault_code"] for entry in document["fault_codes"]}
