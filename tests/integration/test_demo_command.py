@@ -41,7 +41,12 @@ def test_a_shift_requested_every_second_engages_every_time_and_ends_in_gear(
     assert code == 0
     assert requested >= 5 and len(document["shifts"]) == requested
     assert all(shift["engaged"] for shift in document["shifts"])
-    assert document["final"] == {"phase": "IN_GEAR", "fault_code": "NONE", "engaged_gear": 2}
+    last_gear = document["shifts"][-1]["target_gear"]
+    assert document["final"] == {
+        "phase": "IN_GEAR",
+        "fault_code": "NONE",
+        "engaged_gear": last_gear,
+    }
     codes = {entry["fault_code"] for entry in document["fault_codes"]}
     assert "SHIFT_REJECTED" not in codes
 
