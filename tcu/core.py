@@ -191,7 +191,8 @@ class TcuCore:
             torque_goal_nm = 0.0
 
         self._observe(inputs, valid, dt_s)
-        reducing = seq.phase is P.TORQUE_REDUCTION
+        before = seq.phase
+        reducing = before is P.TORQUE_REDUCTION
         phase = seq.step(
             inputs,
             valid,
@@ -205,11 +206,11 @@ class TcuCore:
         if seq.phase_entries != self.seen_entries:
             self.seen_entries = seq.phase_entries
             self.seen_pushes = seq.push_count
-            self._on_phase_entry(phase, inputs, valid)
+            self._on_phase_entry(phase, before, inputs, valid)
         elif seq.push_count != self.seen_pushes:
             # a tooth butt resolved: the engagement pushes again from the measured state
             self.seen_pushes = seq.push_count
-            self._on_phase_entry(phase, inputs, valid)
+            self._on_phase_entry(phase, phase, inputs, valid)
         butt_stage = seq.butt_stage if phase is P.ENGAGE else None
 
         position_m = inputs.sleeve_position_m
@@ -338,8 +339,10 @@ class TcuCore:
         )
 
     # ----------------------------------------------------------------- helpers
-    def _on_phase_entry(self, phase: ShiftPhase, inputs: TcuInputs, valid: Validity) -> None:
-        """Bumpless start of the controllers of the phase just entered."""
+    def _on_phase_entry(
+        self, phase: ShiftPhase, previous: ShiftPhase, inputs: TcuInputs, valid: Validity
+    ) -> None:
+        """Bumpless start of the controllers of the phase just entered (from ``previous``)."""
         position_m = inputs.sleeve_position_m if valid.actuator else 0.0
         velocity_m_s = inputs.sleeve_velocity_m_s if valid.actuator else 0.0
         if phase is P.ENGAGE:
@@ -359,6 +362,13 @@ class TcuCore:
         elif phase is P.TORQUE_REDUCTION:
             self.reduction_from_nm = self.shaper.value
             self.sequencer.budget_allowance_s = self._ramp_time_s(self.shaper.value)
+        elif phase is P.IN_GEAR and previous not in _TORQUE_PHASES:
+            # taking over a motor that already drives (start-up, a recovery): the torque goes
+            # to the driver's demand from where it is, not through a step to zero and back
+            reported_nm = inputs.motor_torque_nm if valid.inverter else 0.0
+            if not math.isfinite(reported_nm):
+                reported_nm = 0.0
+            self.shaper.reset(max(-self.torque_max_nm, min(self.torque_max_nm, reported_nm)))
         elif phase not in _TORQUE_PHASES:
             self.shaper.reset(0.0)
 

@@ -196,6 +196,25 @@ def test_startup_waits_for_valid_inputs_then_reads_the_gear() -> None:
     assert out.target_gear is Gear.GEAR_1
 
 
+def test_a_tcu_starting_beside_a_driving_motor_takes_its_torque_over_without_a_dip() -> None:
+    # the motor already delivers the driver's demand when the TCU's inputs become valid
+    core = TcuCore()
+    toy = ToyPlant(motor_torque_nm=80.0, driver_demand_nm=80.0)
+    history = run(core, toy, 0.1)
+    assert history[0].phase is P.IN_GEAR
+    torques = [out.motor_torque_request_nm for out in history]
+    assert min(torques) > 75.0  # a start from zero dips to 0 and takes ~0.1 s back to 80
+    assert toy.motor_torque_nm == pytest.approx(80.0, abs=5.0)
+
+
+def test_a_tcu_starting_beside_an_idle_motor_brings_the_torque_up_along_its_curve() -> None:
+    core = TcuCore()
+    toy = ToyPlant(motor_torque_nm=0.0, driver_demand_nm=80.0)
+    history = run(core, toy, 0.01)
+    assert history[0].motor_torque_request_nm < 1.0
+    assert 0.0 < history[-1].motor_torque_request_nm < 40.0
+
+
 def test_startup_in_neutral_then_a_request_engages_from_neutral() -> None:
     core = TcuCore()
     toy = ToyPlant(x_m=0.0, engaged=0, motor_speed_rad_s=40.0)
