@@ -2,7 +2,11 @@
 
 Every point is one shift (up from gear 1, or down from gear 2) at a vehicle speed and driver
 torque, with one synchronizer, run bus-free with the bus's timing and encoding
-(:func:`cosim.offline.run_offline`); the figures are the demo's.
+(:func:`cosim.offline.run_offline`); the figures are the demo's. The tooth phase the
+engagement meets follows from everything before it (a millisecond more or less in any phase
+turns the dog gear by a fraction of a pitch), so one run per point is one draw: ``--phases N``
+runs each point with the idle gear's dog teeth at N phases across a pitch and reports the
+median and the worst, as a vehicle, whose phase is random, meets them.
 """
 
 from __future__ import annotations
@@ -62,6 +66,7 @@ class GridPoint:
 @dataclass(frozen=True)
 class GridRow:
     point: GridPoint
+    dog_phase_fraction: float  # the idle gear's dog teeth behind the sleeve's, of a pitch
     engaged: bool
     jerk_max_m_s3: float
     jerk_engagement_max_m_s3: float
@@ -91,16 +96,21 @@ def grid_points(
     ]
 
 
-def run_point(point: GridPoint, calibration: TcuConfig, params: PlantParams) -> GridRow:
-    result = run_offline(point.scenario(), calibration, params)
+def run_point(
+    point: GridPoint, calibration: TcuConfig, params: PlantParams, dog_phase_fraction: float = 0.0
+) -> GridRow:
+    result = run_offline(
+        point.scenario(), calibration, params, idle_dog_phase_fraction=dog_phase_fraction
+    )
     nan = math.nan
     if not result.shifts:
-        return GridRow(point, False, nan, nan, nan, nan, nan, nan)
+        return GridRow(point, dog_phase_fraction, False, nan, nan, nan, nan, nan, nan)
     metrics = result.shifts[0][2]
     timing = shift_timing(result.phases, REQUEST_AT_S)
     shuffle = shuffle_p2p_m_s2(result.recorder.trace(), timing.in_gear_at_s)
     return GridRow(
         point,
+        dog_phase_fraction,
         metrics.engaged,
         metrics.jerk_max_m_s3,
         metrics.jerk_engagement_max_m_s3,
@@ -111,18 +121,122 @@ def run_point(point: GridPoint, calibration: TcuConfig, params: PlantParams) -> 
     )
 
 
-def _run_one(job: tuple[GridPoint, TcuConfig, PlantParams]) -> GridRow:
+def _run_one(job: tuple[GridPoint, TcuConfig, PlantParams, float]) -> GridRow:
     return run_point(*job)
 
 
+def dog_phases(count: int) -> list[float]:
+    """``count`` phases spread evenly over one pitch, from 0."""
+    return [k / count for k in range(count)]
+
+
 def run_grid(
-    points: Sequence[GridPoint], calibration: TcuConfig, params: PlantParams, workers: int
+    points: Sequence[GridPoint],
+    calibration: TcuConfig,
+    params: PlantParams,
+    workers: int,
+    phases: int = 1,
 ) -> list[GridRow]:
-    jobs = [(p, calibration, params) for p in points]
+    """Each point at each of ``phases`` dog phases, in point order."""
+    jobs = [(p, calibration, params, f) for p in points for f in dog_phases(phases)]
     if workers <= 1:
         return [_run_one(job) for job in jobs]
     with ProcessPoolExecutor(workers) as pool:
         return list(pool.map(_run_one, jobs))
+
+
+@dataclass(frozen=True)
+class GridBand:
+    """One point over its dog phases: how many engaged, and [min, median, max] per figure."""
+
+    point: GridPoint
+    runs: int
+    engaged: int
+    jerk_band_m_s3: tuple[float, float, float]
+    jerk_engagement_band_m_s3: tuple[float, float, float]
+    t_p_band_s: tuple[float, float, float]
+    request_to_in_gear_band_s: tuple[float, float, float]
+    shuffle_band_m_s2: tuple[float, float, float]
+
+    def as_dict(self) -> dict[str, Any]:
+        document = asdict(self)
+        document.update(document.pop("point"))
+        return {
+            k: ([None if not math.isfinite(x) else x for x in v] if isinstance(v, tuple) else v)
+            for k, v in document.items()
+        }
+
+
+def _band(values: Sequence[float]) -> tuple[float, float, float]:
+    """[min, median, max] of the finite values (a run that never reached the figure: NaN);
+    any NaN makes the max NaN, so a missing figure is never hidden by the others."""
+    finite = sorted(v for v in values if math.isfinite(v))
+    if not finite:
+        return (math.nan, math.nan, math.nan)
+    worst = finite[-1] if len(finite) == len(values) else math.nan
+    return (finite[0], _median(finite), worst)
+
+
+def bands(rows: Sequence[GridRow]) -> list[GridBand]:
+    """The rows of :func:`run_grid` gathered per point, in point order."""
+    by_point: dict[GridPoint, list[GridRow]] = {}
+    for row in rows:
+        by_point.setdefault(row.point, []).append(row)
+    return [
+        GridBand(
+            point,
+            len(mine),
+            sum(r.engaged for r in mine),
+            _band([r.jerk_max_m_s3 for r in mine]),
+            _band([r.jerk_engagement_max_m_s3 for r in mine]),
+            _band([r.t_p_s for r in mine]),
+            _band([r.request_to_in_gear_s for r in mine]),
+            _band([r.shuffle_p2p_m_s2 for r in mine]),
+        )
+        for point, mine in by_point.items()
+    ]
+
+
+def format_band_table(grid: Sequence[GridBand]) -> str:
+    lines = [
+        "sync    dir   v m/s  T N·m  engaged  jerk m/s³ med / max  eng. jerk med / max  "
+        "t_p ms med  req->IN_GEAR ms med / max"
+    ]
+
+    def num(value: float, scale: float = 1.0, fmt: str = "6.2f") -> str:
+        width = int(fmt.split(".")[0])
+        return f"{value * scale:{fmt}}" if math.isfinite(value) else "-".rjust(width)
+
+    for b in grid:
+        p = b.point
+        lines.append(
+            f"{p.synchronizer:<7} {p.direction:<4} {p.vehicle_speed_m_s:6.1f} "
+            f"{p.driver_torque_nm:6.0f}  {b.engaged:>3}/{b.runs:<4} "
+            f"{num(b.jerk_band_m_s3[1], fmt='9.2f')} / {num(b.jerk_band_m_s3[2])}  "
+            f"{num(b.jerk_engagement_band_m_s3[1], fmt='9.2f')} / "
+            f"{num(b.jerk_engagement_band_m_s3[2])}  "
+            f"{num(b.t_p_band_s[1], 1e3, '10.0f')}  "
+            f"{num(b.request_to_in_gear_band_s[1], 1e3, '15.0f')} / "
+            f"{num(b.request_to_in_gear_band_s[2], 1e3, '5.0f')}"
+        )
+    runs = sum(b.runs for b in grid)
+    engaged = sum(b.engaged for b in grid)
+    medians = [b.jerk_band_m_s3[1] for b in grid]
+    worst = [b.jerk_band_m_s3[2] for b in grid]
+    lines.append(
+        f"{engaged} of {runs} engaged; whole-shift jerk: median of the points' medians "
+        f"{_median(medians):.2f} m/s³, worst {_max(worst):.2f} m/s³; "
+        f"{sum(1 for w in worst if w <= 10.0)} of {len(grid)} points at most 10 m/s³ "
+        "at every phase"
+    )
+    return "\n".join(lines)
+
+
+def _max(values: Sequence[float]) -> float:
+    """The largest value; NaN if any is NaN (a point that did not complete)."""
+    if any(not math.isfinite(v) for v in values):
+        return math.nan
+    return max(values) if values else math.nan
 
 
 def format_table(rows: Sequence[GridRow]) -> str:
@@ -177,6 +291,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--workers", type=int, default=2, help="processes running points (default 2)"
     )
     parser.add_argument(
+        "--phases",
+        type=int,
+        default=1,
+        metavar="N",
+        help="run every point with the idle gear's dog teeth at N phases across a pitch "
+        "and report each figure's median and worst (default 1: phase 0 only)",
+    )
+    parser.add_argument(
         "--jerk-sweep",
         metavar="LIST",
         help="instead of the grid: the comfort-sport trade-off, the shift's torque phases at "
@@ -187,8 +309,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--out",
         type=Path,
-        help="also write the rows and a plot here: grid.json and grid.png (with --jerk-sweep: "
-        "tradeoff.json and tradeoff.png)",
+        help="also write the rows (with --phases: and the bands) and a plot here: grid.json and "
+        "grid.png (with --jerk-sweep: tradeoff.json and tradeoff.png)",
     )
 
 
@@ -220,6 +342,8 @@ def _params(args: argparse.Namespace) -> PlantParams:
 def run(args: argparse.Namespace) -> int:
     if not 1 <= args.workers <= 64:
         raise UserError(f"--workers must be in [1, 64], got {args.workers}")
+    if not 1 <= args.phases <= 64:
+        raise UserError(f"--phases must be in [1, 64], got {args.phases}")
     try:
         calibration = load_config(args.config)
     except TcuConfigError as exc:
@@ -236,43 +360,53 @@ def run(args: argparse.Namespace) -> int:
     synchronizers = ("spring", "cone") if args.synchronizer == "both" else (args.synchronizer,)
     if args.jerk_sweep is not None:
         return _run_tradeoff(args, calibration, params, synchronizers)
-    rows = run_grid(grid_points(synchronizers=synchronizers), calibration, params, args.workers)
-    documents = [r.as_dict() for r in rows]
+    points = grid_points(synchronizers=synchronizers)
+    rows = run_grid(points, calibration, params, args.workers, args.phases)
+    document: dict[str, Any] = {"rows": [r.as_dict() for r in rows]}
+    grid = bands(rows) if args.phases > 1 else []
+    if grid:
+        document["bands"] = [b.as_dict() for b in grid]
     if args.json:
-        print(json.dumps({"rows": documents}, indent=2))
+        print(json.dumps(document, indent=2))
     else:
-        print(format_table(rows))
+        print(format_band_table(grid) if grid else format_table(rows))
     if args.out is not None:
-        (args.out / "grid.json").write_text(json.dumps({"rows": documents}, indent=2) + "\n")
-        write_plot(rows, args.out / "grid.png")
+        (args.out / "grid.json").write_text(json.dumps(document, indent=2) + "\n")
+        write_plot(grid or bands(rows), args.out / "grid.png")
     return 0
 
 
-def write_plot(rows: Sequence[GridRow], path: Path) -> None:
-    """Whole-shift jerk and request -> IN_GEAR per point, one panel per synchronizer."""
+def write_plot(grid: Sequence[GridBand], path: Path) -> None:
+    """Whole-shift jerk and request -> IN_GEAR per point (median, a line up to the worst
+    phase), one column per synchronizer."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    synchronizers = sorted({r.point.synchronizer for r in rows})
+    synchronizers = sorted({b.point.synchronizer for b in grid})
     fig, axes = plt.subplots(
         2, len(synchronizers), figsize=(6 * len(synchronizers), 6), squeeze=False
     )
     for column, sync in enumerate(synchronizers):
-        mine = [r for r in rows if r.point.synchronizer == sync]
+        mine = [b for b in grid if b.point.synchronizer == sync]
         labels = [
-            f"{r.point.direction} {r.point.vehicle_speed_m_s:g}/{r.point.driver_torque_nm:g}"
-            for r in mine
+            f"{b.point.direction} {b.point.vehicle_speed_m_s:g}/{b.point.driver_torque_nm:g}"
+            for b in mine
         ]
         x = range(len(mine))
-        axes[0][column].bar(x, [r.jerk_max_m_s3 for r in mine])
-        axes[0][column].axhline(10.0, color="r", linestyle="--", linewidth=1)
-        axes[0][column].set_title(f"{sync}: whole-shift max |jerk| (m/s³)")
-        axes[1][column].bar(x, [r.request_to_in_gear_s for r in mine])
-        axes[1][column].set_title(f"{sync}: request -> IN_GEAR (s)")
-        for row in (0, 1):
+        for row, (figure, title) in enumerate(
+            (
+                ("jerk_band_m_s3", f"{sync}: whole-shift max |jerk| (m/s³)"),
+                ("request_to_in_gear_band_s", f"{sync}: request -> IN_GEAR (s)"),
+            )
+        ):
+            medians = [getattr(b, figure)[1] for b in mine]
+            above = [max(0.0, getattr(b, figure)[2] - getattr(b, figure)[1]) for b in mine]
+            axes[row][column].bar(x, medians, yerr=[[0.0] * len(mine), above], capsize=2)
+            axes[row][column].set_title(title)
             axes[row][column].set_xticks(list(x), labels, rotation=90, fontsize=7)
+        axes[0][column].axhline(10.0, color="r", linestyle="--", linewidth=1)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -310,7 +444,7 @@ def _run_tradeoff(
     values = _jerk_values(args.jerk_sweep)
     calibrations = [_with_shift_jerk(calibration, v) for v in values]
     points = grid_points(speeds_m_s=(TRADEOFF_SPEED_M_S,), synchronizers=synchronizers)
-    jobs = [(p, c, params) for c in calibrations for p in points]
+    jobs = [(p, c, params, 0.0) for c in calibrations for p in points]
     if args.workers <= 1:
         rows = [_run_one(job) for job in jobs]
     else:

@@ -80,3 +80,38 @@ def test_one_point_engages_and_reports_every_figure() -> None:
         assert math.isfinite(value) and value > 0.0
     document = row.as_dict()
     assert document["direction"] == "up" and document["engaged"] is True
+
+
+def _row(point: shift_grid.GridPoint, phase: float, jerk: float, engaged: bool = True):
+    return shift_grid.GridRow(point, phase, engaged, jerk, jerk, 0.4, 0.1, 0.8, 0.02)
+
+
+def test_the_phases_spread_evenly_over_one_pitch_from_zero() -> None:
+    assert shift_grid.dog_phases(1) == [0.0]
+    assert shift_grid.dog_phases(4) == [0.0, 0.25, 0.5, 0.75]
+
+
+def test_a_points_band_is_its_min_median_and_worst_over_the_phases() -> None:
+    a = shift_grid.GridPoint("up", 10.0, 60.0, "spring")
+    b = shift_grid.GridPoint("down", 10.0, 60.0, "spring")
+    rows = [_row(a, 0.0, 9.0), _row(a, 0.5, 14.0), _row(a, 0.25, 8.0), _row(b, 0.0, 7.0)]
+    first, second = shift_grid.bands(rows)
+    assert first.point == a and first.runs == 3 and first.engaged == 3
+    assert first.jerk_band_m_s3 == (8.0, 9.0, 14.0)
+    assert second.point == b and second.jerk_band_m_s3 == (7.0, 7.0, 7.0)
+
+
+def test_a_phase_that_never_shifted_leaves_no_worst_figure_behind() -> None:
+    a = shift_grid.GridPoint("up", 10.0, 60.0, "spring")
+    (band,) = shift_grid.bands([_row(a, 0.0, 9.0), _row(a, 0.5, math.nan, engaged=False)])
+    assert band.engaged == 1
+    assert math.isnan(band.jerk_band_m_s3[2])  # the worst is unknown, not 9
+    assert band.as_dict()["jerk_band_m_s3"][2] is None
+    table = shift_grid.format_band_table([band])
+    assert "1/2" in table
+
+
+@pytest.mark.parametrize("count", ["0", "65"])
+def test_a_phase_count_out_of_range_is_refused_before_the_run(count: str) -> None:
+    with pytest.raises(UserError, match=r"--phases must be in \[1, 64\]"):
+        shift_grid.run(parsed("--phases", count))
