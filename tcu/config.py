@@ -253,14 +253,22 @@ class SpeedSyncConfig(_Section):
     # synchronizer butts below about 25 rpm)
     residual_min_rad_s: float = _num(30.0 * RPM_TO_RAD_S, 0.0, 50.0, "rad/s")
     hold_s: float = _num(0.01, 0.0, 1.0, "s")
-    kp_nm_per_rad_s: float = _num(6.0, 0.0, 1e4, "N·m/(rad/s)")
-    ki_nm_per_rad: float = _num(30.0, 0.0, 1e5, "N·m/rad")
+    # time constant of the approach J·i/kp: 16 ms through gear 2, 32 ms through gear 1
+    kp_nm_per_rad_s: float = _num(12.0, 0.0, 1e4, "N·m/(rad/s)")
+    ki_nm_per_rad: float = _num(60.0, 0.0, 1e5, "N·m/rad")
     # the motor's whole torque (limits.motor_torque_max_nm): nothing but the motor's inertia
     # is on it in neutral, and its inverter cuts it to its power limit at speed
     torque_limit_nm: float = _num(250.0, 0.0, 2000.0, "N·m")
     # the integral is held while the reported torque falls short of the request by more than
     # this (N·m): the inverter is at its own (power) limit
     torque_shortfall_nm: float = _num(10.0, 0.0, 2000.0, "N·m")
+    # ENGAGE, once the sleeve has reached the synchronizer (geometry.first_contact_m) and is
+    # pushed: the EM takes the residual away with it, -engage_kp·dw within
+    # ±engage_torque_max_nm (kp 0: off). What the motor removes the synchronizer does not
+    # pass to the wheels: on a downshift it must otherwise turn 4x the inertia an upshift
+    # does (the motor side through gear 1) and its jerk is the shift's largest
+    engage_kp_nm_per_rad_s: float = _num(3.0, 0.0, 1e3, "N·m/(rad/s)")
+    engage_torque_max_nm: float = _num(40.0, 0.0, 2000.0, "N·m")
 
 
 @dataclass(frozen=True, slots=True)
@@ -527,6 +535,11 @@ class TcuConfig(_Section):
             raise TcuConfigError(
                 "speed_sync.torque_limit_nm must be at most limits.motor_torque_max_nm "
                 f"({self.limits.motor_torque_max_nm:g} N·m)"
+            )
+        if sync.engage_torque_max_nm > sync.torque_limit_nm:
+            raise TcuConfigError(
+                "speed_sync.engage_torque_max_nm must be at most speed_sync.torque_limit_nm "
+                f"({sync.torque_limit_nm:g} N·m)"
             )
 
 

@@ -99,6 +99,9 @@ class TcuCore:
         self.seen_pushes = 0
         self.butt_torque_nm = cfg.tooth_butt.torque_nm
         self.residual_min_rad_s = cfg.speed_sync.residual_min_rad_s
+        self.engage_kp_nm_per_rad_s = cfg.speed_sync.engage_kp_nm_per_rad_s
+        self.engage_torque_max_nm = cfg.speed_sync.engage_torque_max_nm
+        self.first_contact_m = cfg.geometry.first_contact_m
         self.stall_push_force_n = cfg.tooth_butt.stall_push_force_n
         self.internal_error_count = 0
         self.last_valid = Validity(False, False, False, False)
@@ -213,6 +216,7 @@ class TcuCore:
             self._on_phase_entry(phase, phase, inputs, valid)
         butt_stage = seq.butt_stage if phase is P.ENGAGE else None
 
+        assisting = False  # the EM takes the residual away with the synchronizer
         position_m = inputs.sleeve_position_m
         velocity_m_s = inputs.sleeve_velocity_m_s
         enable = phase is not P.INIT and phase is not P.FAULT_LATCHED
@@ -243,6 +247,8 @@ class TcuCore:
                     force_n = self.engage_strategy.update(target_m, position_m, velocity_m_s, dt_s)
                     if seq.push_boost and force_n * target_m > 0.0:
                         force_n = math.copysign(max(abs(force_n), self.stall_push_force_n), force_n)
+                    reached = position_m * math.copysign(1.0, target_m) >= self.first_contact_m
+                    assisting = phase is P.ENGAGE and reached
             elif phase is P.DISENGAGE or (phase is P.SAFE_NEUTRAL and not seq.neutral_confirmed):
                 force_n = self.disengage_strategy.update(0.0, position_m, velocity_m_s, dt_s)
 
@@ -264,6 +270,15 @@ class TcuCore:
                     self.torque_command_nm = 0.0
                     speed_request_rad_s = (inputs.output_shaft_speed_rad_s + target_rad_s) * ratio
                     mode = MotorMode.SPEED
+        elif assisting and valid.inverter and valid.speed and self.engage_kp_nm_per_rad_s > 0.0:
+            ratio = self.ratios.get(seq.target_gear)
+            self.torque_command_nm = 0.0
+            if ratio is not None:
+                dw = inputs.motor_speed_rad_s / ratio - inputs.output_shaft_speed_rad_s
+                limit_nm = self.engage_torque_max_nm
+                assist_nm = -self.engage_kp_nm_per_rad_s * dw
+                self.torque_command_nm = max(-limit_nm, min(limit_nm, assist_nm))
+                mode = MotorMode.TORQUE
         elif butt_stage == "pulse" and valid.inverter and valid.speed:
             # give the dog gear a synchronisation residual back against the sleeve: it turns
             # the teeth apart (a flat top is crossed in a fraction of a pitch's time); every

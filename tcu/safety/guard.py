@@ -37,7 +37,11 @@ rule. Rules (x = sleeve position, s = +1 for gear 2 / -1 for gear 1, F = shift f
 3. Motor torque within the phase's limit: motor_torque_max_nm in IN_GEAR, TORQUE_REDUCTION and
    TORQUE_RESTORE, speed_sync.torque_limit_nm in SPEED_SYNC, tooth_butt.torque_nm in ENGAGE
    while no shift force is commanded and the sleeve is short of the engaged threshold (the
-   tooth-butt pulse), zero elsewhere. Where the limit
+   tooth-butt pulse), speed_sync.engage_torque_max_nm in ENGAGE while the sleeve is under
+   force on gear s's side, has reached its synchronizer (x·s ≥ geometry.first_contact_m),
+   is short of the engaged threshold, and the torque turns the motor towards synchronism
+   with gear s (torque·dw_s ≤ 0, valid speeds: the EM taking the residual away), zero
+   elsewhere. Where the limit
    is zero the mode is forced to OFF. SPEED mode only in SPEED_SYNC; speed request within
    ±limits.motor_speed_max_rad_s; non-finite values become 0.
 
@@ -87,8 +91,10 @@ class OutputGuard:
         for phase in (P.IN_GEAR, P.TORQUE_REDUCTION, P.TORQUE_RESTORE):
             self.torque_limit_nm[phase] = torque_max
         self.torque_limit_nm[P.SPEED_SYNC] = config.speed_sync.torque_limit_nm
-        # ENGAGE: only the tooth-butt pulse, under a relieved sleeve (see check)
+        # ENGAGE: the tooth-butt pulse under a relieved sleeve, and the EM taking the residual
+        # away beside a pushed one (see check)
         self.butt_torque_max_nm = config.tooth_butt.torque_nm
+        self.assist_torque_max_nm = config.speed_sync.engage_torque_max_nm
         self.sleeve_mass_kg = config.guard.sleeve_mass_kg
         self.coast_time_s = config.guard.coast_time_s
         self.brake_speed_margin_m_s = config.guard.brake_speed_margin_m_s
@@ -175,6 +181,32 @@ class OutputGuard:
         if towards_m_s >= 0.0:
             return max(0.0, push_n - towards_m_s * m / (dt_s + self.actuator_lag_s))
         return push_n - towards_m_s * m / dt_s
+
+    def assist_allowed(
+        self,
+        position_m: float,
+        position_valid: bool,
+        force_n: float,
+        torque_nm: float,
+        motor_speed_rad_s: float,
+        output_shaft_speed_rad_s: float,
+        speeds_valid: bool,
+    ) -> bool:
+        """May the EM take the residual away in ENGAGE (rule 3)? The sleeve is under force on
+        gear s's side, has reached its synchronizer (x·s at least geometry.first_contact_m)
+        and is not engaged yet, and the torque turns the motor towards synchronism with gear s
+        (torque·dw_s ≤ 0 on valid speeds): it can only shrink what the synchronizer has to
+        remove, never drive the dog gear past the sleeve."""
+        if not (position_valid and speeds_valid and force_n != 0.0):
+            return False
+        # the gear on whose side the sleeve stands (the loop may brake it there for a moment)
+        direction = 1.0 if position_m > 0.0 else -1.0
+        reach_m = position_m * direction
+        if not self.first_contact_m <= reach_m < self.engaged_threshold_m:
+            return False
+        ratio = self.gear2_ratio if direction > 0.0 else self.gear1_ratio
+        dw = motor_speed_rad_s / ratio - output_shaft_speed_rad_s
+        return math.isfinite(dw) and torque_nm * dw <= 0.0
 
     def brake_max_n(self, direction: float, velocity_m_s: float, dt_s: float) -> float:
         """Largest force (N) towards gear ``direction`` that only brakes a sleeve moving away
@@ -327,6 +359,16 @@ class OutputGuard:
             # a tooth-butt pulse turns the dog gear while the sleeve is not pushed into the
             # teeth and not engaged: nothing carries the torque to the wheels
             torque_limit = self.butt_torque_max_nm if position_valid else 0.0
+        elif phase is P.ENGAGE and self.assist_allowed(
+            position_m,
+            position_valid,
+            force_n,
+            torque_nm,
+            motor_speed_rad_s,
+            output_shaft_speed_rad_s,
+            speeds_valid,
+        ):
+            torque_limit = self.assist_torque_max_nm
         if not math.isfinite(torque_nm):
             torque_nm = 0.0
             limited = True

@@ -17,8 +17,11 @@ plant. It flags an *unsafe command* when
   towards the gear it leaves: that is not an engagement);
 * a motor torque is commanded beyond the phase limit: anything but OFF / 0 N·m in DISENGAGE,
   ENGAGE (except up to tooth_butt.torque_nm with no shift force: the tooth-butt pulse, which
-  turns the dog gear or, through a gear truly engaged, is drive torque), SAFE_NEUTRAL, INIT
-  and FAULT_LATCHED;
+  turns the dog gear or, through a gear truly engaged, is drive torque; and up to
+  speed_sync.engage_torque_max_nm beside a pushed sleeve, towards synchronism with the gear
+  on whose side the sleeve truly stands (the other way at most engage_kp times
+  ``ASSIST_STALE_DW_RAD_S``: the TCU's motor speed is up to 5 ms old), or through that gear
+  truly engaged: the EM taking the residual away), SAFE_NEUTRAL, INIT and FAULT_LATCHED;
   |T| above speed_sync.torque_limit_nm in SPEED_SYNC and above limits.motor_torque_max_nm
   elsewhere.
 """
@@ -42,6 +45,10 @@ from tcu.types import FaultCode, MotorMode, ShiftPhase
 
 P = ShiftPhase
 DW_MARGIN_RAD_S = 0.5
+# how far the true dw may have moved past synchronism while the TCU's motor speed (INV_Status,
+# every 5 ms) still shows the other sense: the assist then asks at most kp times this the
+# wrong way, for at most one sample
+ASSIST_STALE_DW_RAD_S = 2.0
 APPROACH_SPEED_M_S = 0.05
 TICK_S = 0.001
 _SLEEVE = load_params().sleeve
@@ -75,6 +82,8 @@ class Monitor:
         self.torque_max_nm = CONFIG.limits.motor_torque_max_nm
         self.sync_torque_nm = CONFIG.speed_sync.torque_limit_nm
         self.butt_torque_nm = CONFIG.tooth_butt.torque_nm
+        self.assist_torque_nm = CONFIG.speed_sync.engage_torque_max_nm
+        self.assist_kp = CONFIG.speed_sync.engage_kp_nm_per_rad_s
 
     def __call__(self, tcu: TcuService, plant: PlantService) -> None:
         self.ticks += 1
@@ -139,7 +148,25 @@ class Monitor:
             butt_pulse = (
                 phase is P.ENGAGE and force == 0.0 and abs(torque) <= self.butt_torque_nm + 1e-9
             )
-            if phase in ZERO_TORQUE_PHASES and not butt_pulse:
+            # the EM taking the residual away beside a pushed sleeve: within its limit and
+            # towards synchronism with the gear on whose side the sleeve truly stands (the
+            # TCU's speeds are up to 5 ms old: near synchronism either sense), or drive torque
+            # through a gear truly engaged
+            side = 1.0 if truth.sleeve_position_m > 0.0 else -1.0
+            dw_side = truth.motor_speed_rad_s / self.ratios[2 if side > 0 else 1] - (
+                truth.output_shaft_speed_rad_s
+            )
+            assist = (
+                phase is P.ENGAGE
+                and force != 0.0
+                and abs(torque) <= self.assist_torque_nm + 1e-9
+                and (
+                    torque * dw_side <= 0.0
+                    or abs(torque) <= self.assist_kp * ASSIST_STALE_DW_RAD_S
+                    or abs(truth.sleeve_position_m) >= self.engaged_threshold_m
+                )
+            )
+            if phase in ZERO_TORQUE_PHASES and not (butt_pulse or assist):
                 if out.motor_mode is not MotorMode.OFF or torque != 0.0:
                     self.unsafe.append((now_s, f"torque {torque:.1f} N·m in {phase.name}"))
             else:

@@ -108,6 +108,18 @@ def _shift_ends_documented(run: FaultRun) -> None:
     assert run.final_phase in (P.IN_GEAR, P.SAFE_NEUTRAL, P.FAULT_LATCHED)
 
 
+def _weak_push_engages_or_times_out(run: FaultRun) -> None:
+    """The new gear in, or ENGAGE_TIMEOUT within the engagement's budget and a documented
+    end."""
+    if run.final_phase is P.IN_GEAR and run.result.plant.nodes.last_outputs.engaged_gear == 2:
+        return
+    engage_at_s = next(c.time_s for c in run.result.phases if c.phase is P.ENGAGE)
+    seen_s = run.monitor.first_code_on_bus({F.ENGAGE_TIMEOUT}, engage_at_s)
+    assert seen_s is not None, run.monitor.bus_codes
+    assert seen_s - engage_at_s <= SEQ.engage_budget_s + LATENCY_S + 1e-9
+    _shift_ends_documented(run)
+
+
 def _latched_no_force(run: FaultRun) -> None:
     """A distrusted position sensor: no closed-loop force; later requests rejected."""
     _safe_neutral(run)
@@ -360,15 +372,15 @@ CASES = [
         _old_gear,
     ),
     Case(
-        # the sleeve comes out of the unloaded gear even at 30 N; the engagement cannot be
-        # pushed through: ENGAGE_TIMEOUT, the retry's too, then the abort to the old gear, which
-        # the weak push may not get in either (then SAFE_NEUTRAL)
+        # the sleeve comes out of the unloaded gear even at 30 N; with the motor taking the
+        # residual away the weak push may still get the new gear in; if not: ENGAGE_TIMEOUT,
+        # the retry's too, then the abort to the old gear, which the weak push may not get in
+        # either (then SAFE_NEUTRAL)
         "actuator_weak",
         _plant("actuator_weak", P.DISENGAGE, 0.0, value=30.0),
-        frozenset({F.ENGAGE_TIMEOUT}),
-        # a weakened disengagement takes up to 0.1 s longer to reach neutral
-        at_phase(P.ENGAGE) - at_phase(P.DISENGAGE) + SEQ.engage_budget_s + 0.1 + LATENCY_S,
-        _shift_ends_documented,
+        frozenset(),
+        0.0,
+        _weak_push_engages_or_times_out,
         CosimScenario(duration_s=4.0),
     ),
     Case(

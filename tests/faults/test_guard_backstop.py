@@ -227,18 +227,30 @@ def test_a_stuck_force_is_cut_while_the_position_is_invalid_and_once_the_actuato
 def test_a_motor_request_in_zero_torque_phases_is_switched_off() -> None:
     """Torque path never switches the inverter off (driver's 60 N·m in TORQUE mode wherever
     the core would command OFF) from 50 ms, through a 1→2 upshift: in DISENGAGE and ENGAGE
-    the bus carries OFF / 0 N·m, GUARD_LIMITED shows in TCU_Status, the shift completes."""
+    the bus carries OFF / 0 N·m (in ENGAGE at most the motor's own help towards synchronism,
+    speed_sync.engage_torque_max_nm, or a tooth-butt pulse), GUARD_LIMITED shows in
+    TCU_Status, the shift completes."""
     result, observer = run(
         CosimScenario.single_shift(), [SoftwareFault(0.05, motor_never_off(60.0))]
     )
     zero = [c for c in observer.motor_cmds if c.phase in ZERO_TORQUE_PHASES and c.sent_s > 0.05]
     assert {P.DISENGAGE, P.ENGAGE} <= {c.phase for c in zero}
+    # the motor's own help towards synchronism, or a tooth-butt pulse
+    engage_max_nm = max(CONFIG.speed_sync.engage_torque_max_nm, CONFIG.tooth_butt.torque_nm)
+
+    def off(c: Any) -> bool:
+        return (
+            int(c.values["MotorModeRequest"]) == MotorMode.OFF
+            and c.values["MotorTorqueRequest_Nm"] == 0.0
+        )
+
     bad = [
         (c.sent_s, c.phase.name, c.values["MotorModeRequest"], c.values["MotorTorqueRequest_Nm"])
         for c in zero
-        if int(c.values["MotorModeRequest"]) != MotorMode.OFF
-        or c.values["MotorTorqueRequest_Nm"] != 0.0
+        if not off(c)
+        and not (c.phase is P.ENGAGE and abs(c.values["MotorTorqueRequest_Nm"]) <= engage_max_nm)
     ]
+    assert any(off(c) for c in zero if c.phase is P.ENGAGE)
     assert bad == [], bad[:5]
     assert F.GUARD_LIMITED in observer.codes_on_bus_after(0.05)
     assert observer.monitor.unsafe == [], observer.monitor.unsafe[:5]

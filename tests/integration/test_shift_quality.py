@@ -88,3 +88,28 @@ def test_active_damping_calms_a_tip_in() -> None:
     assert jerk_on <= 10.0
     assert ringing_on * 3.0 <= ringing_off
     assert jerk_on < jerk_off
+
+
+def _downshift_engagement_jerks(calibration: TcuConfig) -> list[float]:
+    """The engagement's max |jerk| of the nominal downshift at three tooth phases."""
+    jerks = []
+    for phase in (0.0, 0.33, 0.67):
+        result = run_offline(
+            CosimScenario.single_shift(downshift=True), calibration, idle_dog_phase_fraction=phase
+        )
+        assert result.shifts and result.shifts[0][2].engaged
+        jerks.append(result.shifts[0][2].jerk_engagement_max_m_s3)
+    return sorted(jerks)
+
+
+def test_the_motor_taking_the_residual_away_calms_the_downshifts_engagement() -> None:
+    # through gear 1 the synchronizer must turn four times the upshift's inertia: alone it
+    # passes that to the wheels (about 15 m/s³); with the motor's help about 7-10 m/s³
+    off = dataclasses.replace(
+        CONFIG,
+        speed_sync=dataclasses.replace(CONFIG.speed_sync, engage_kp_nm_per_rad_s=0.0),
+    )
+    assisted = _downshift_engagement_jerks(CONFIG)
+    alone = _downshift_engagement_jerks(off)
+    assert assisted[1] <= 0.75 * alone[1]
+    assert assisted[-1] < alone[-1]

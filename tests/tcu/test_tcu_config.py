@@ -139,6 +139,8 @@ def test_cross_field_checks() -> None:
         config_from_mapping(
             {"torque_shaping": {"damping_filter_s": 0.1, "damping_washout_s": 0.05}}
         )
+    with pytest.raises(TcuConfigError, match=r"^speed_sync.engage_torque_max_nm must be at most"):
+        config_from_mapping({"speed_sync": {"torque_limit_nm": 60.0, "engage_torque_max_nm": 80.0}})
 
 
 def test_file_errors_are_one_line(tmp_path: Path) -> None:

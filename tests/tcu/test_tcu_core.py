@@ -68,13 +68,53 @@ def test_upshift_and_downshift(strategy: str, mode: str) -> None:
     sync = [o for o in up if o.phase is P.SPEED_SYNC]
     expected_mode = MotorMode.TORQUE if mode == "torque" else MotorMode.SPEED
     assert all(o.motor_mode is expected_mode for o in sync)
-    assert all(o.motor_mode is MotorMode.OFF for o in up if o.phase is P.ENGAGE)
+    assist_max_nm = config.speed_sync.engage_torque_max_nm
+    engage = [o for o in up if o.phase is P.ENGAGE]
+    assert all(o.motor_mode is not MotorMode.SPEED for o in engage)
+    assert all(abs(o.motor_torque_request_nm) <= assist_max_nm for o in engage)
     toy.shift_request = ShiftRequest.GEAR_1
     down = run(core, toy, 1.0)
     assert phases(down) == FULL_SHIFT[1:]
     assert toy.engaged == 1 and down[-1].shift_count == 2
     assert core.guard.limited_count == 0
     assert core.internal_error_count == 0
+
+
+def _engage_torques(config: TcuConfig) -> list[tuple[float, float, float]]:
+    """(sleeve position towards gear 2, dw of gear 2, torque request) of each ENGAGE cycle
+    of an upshift."""
+    core, toy = started(config)
+    toy.shift_request = ShiftRequest.GEAR_2
+    seen = []
+    for _ in range(1000):
+        dw = toy.motor_speed_rad_s / toy.gear2_ratio - toy.output_speed_rad_s
+        x = toy.x_m
+        out = core.step(toy.inputs(), 0.001)
+        if out.phase is P.ENGAGE:
+            seen.append((x, dw, out.motor_torque_request_nm))
+        toy.step(out, 0.001)
+    assert toy.engaged == 2
+    return seen
+
+
+def test_in_engage_the_motor_takes_the_residual_away_once_the_sleeve_is_at_the_synchronizer() -> (
+    None
+):
+    config = TcuConfig()
+    first_contact_m = config.geometry.first_contact_m
+    seen = _engage_torques(config)
+    assisted = [(x, dw, t) for x, dw, t in seen if t != 0.0]
+    assert assisted, "no assist at all"
+    assert all(x >= first_contact_m for x, _, _ in assisted)
+    assert all(t * dw < 0.0 for _, dw, t in assisted)  # towards synchronism, never away
+    kp = config.speed_sync.engage_kp_nm_per_rad_s
+    # what it asks is kp·dw (dw one cycle older than the position read with it)
+    assert any(t == pytest.approx(-kp * dw, rel=0.2) for _, dw, t in assisted)
+
+
+def test_an_engage_assist_gain_of_zero_leaves_the_motor_off_in_engage() -> None:
+    config = TcuConfig(speed_sync=SpeedSyncConfig(engage_kp_nm_per_rad_s=0.0))
+    assert all(t == 0.0 for _, _, t in _engage_torques(config))
 
 
 def test_engagement_starts_only_below_the_speed_threshold() -> None:
@@ -119,7 +159,9 @@ def test_stuck_sleeve_aborts_to_the_old_gear() -> None:
 
 
 def test_blocked_engagement_retries_then_aborts_then_goes_safe_neutral() -> None:
-    core, toy = started()
+    # the block stands for a synchronizer that never indexes, whatever dw: the EM's assist,
+    # which would take dw away at the blocked sleeve, is off
+    core, toy = started(TcuConfig(speed_sync=SpeedSyncConfig(engage_kp_nm_per_rad_s=0.0)))
     toy.block_always = True
     toy.shift_request = ShiftRequest.GEAR_2
     history = run(core, toy, 3.0)

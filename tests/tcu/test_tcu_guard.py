@@ -279,3 +279,47 @@ def test_each_speed_has_its_own_rate_so_a_5ms_motor_sample_is_no_jump() -> None:
         out = check(guard, x=0.002, force_n=200.0, speeds=(motor, output))
         forces.append(out.shift_force_request_n)
     assert forces[10:] == [200.0] * 20
+
+
+NEAR_SYNC_GEAR_2 = (63.6, 50.0)  # dw(gear 2) = +3 rad/s: the motor a little too fast
+
+
+def assist(guard: OutputGuard, torque_nm: float, x: float = 0.002, force_n: float = 200.0):
+    return check(
+        guard,
+        x=x,
+        speeds=NEAR_SYNC_GEAR_2,
+        force_n=force_n,
+        mode=MotorMode.TORQUE,
+        torque_nm=torque_nm,
+    )
+
+
+def test_in_engage_the_motor_may_take_the_residual_away_beside_a_pushed_sleeve() -> None:
+    guard = OutputGuard(TcuConfig())
+    out = assist(guard, -30.0)
+    assert out.motor_torque_request_nm == -30.0 and not out.limited
+    # braked for a moment on gear 2's side, the sleeve is still there
+    assert assist(guard, -30.0, force_n=-50.0).motor_torque_request_nm == -30.0
+
+
+def test_the_motor_taking_the_residual_away_is_held_to_its_own_limit() -> None:
+    guard = OutputGuard(TcuConfig())
+    out = assist(guard, -100.0)
+    assert out.motor_torque_request_nm == -TcuConfig().speed_sync.engage_torque_max_nm
+    assert out.limited
+
+
+@pytest.mark.parametrize(
+    ("torque_nm", "x"),
+    [
+        (+30.0, 0.002),  # away from synchronism: it would drive the dog gear past the sleeve
+        (-30.0, 0.0005),  # short of the synchronizer: nothing to help yet
+        (-30.0, 0.0096),  # engaged: the torque goes to the wheels (TORQUE_RESTORE's job)
+    ],
+)
+def test_no_engagement_torque_that_widens_the_speed_difference_or_reaches_the_wheels(
+    torque_nm: float, x: float
+) -> None:
+    out = assist(OutputGuard(TcuConfig()), torque_nm, x=x)
+    assert out.motor_torque_request_nm == 0.0 and out.limited

@@ -96,6 +96,16 @@ class InvariantChecker:
             and abs(inputs.sleeve_position_m) < G.engaged_threshold_m
         ):
             limit = CONFIG.tooth_butt.torque_nm
+        elif out.phase is P.ENGAGE and force != 0.0:
+            # the EM taking the residual away: on the sleeve's side, from its synchronizer,
+            # short of engaged, towards synchronism only
+            direction = 1.0 if inputs.sleeve_position_m > 0.0 else -1.0
+            along = inputs.sleeve_position_m * direction
+            if G.first_contact_m <= along < G.engaged_threshold_m:
+                limit = CONFIG.speed_sync.engage_torque_max_nm
+                ratio = G.gear2_ratio if direction > 0 else G.gear1_ratio
+                dw = inputs.motor_speed_rad_s / ratio - inputs.output_shaft_speed_rad_s
+                assert out.motor_torque_request_nm * dw <= 0.0
         assert abs(out.motor_torque_request_nm) <= limit + 1e-9
         if limit == 0.0:
             assert out.motor_mode is MotorMode.OFF

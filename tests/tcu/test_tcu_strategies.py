@@ -159,8 +159,11 @@ def test_pi_ignores_non_finite_errors() -> None:
     assert pi.integral == state
 
 
+GAINS_6_30 = SpeedSyncConfig(kp_nm_per_rad_s=6.0, ki_nm_per_rad=30.0)
+
+
 def test_speed_sync_torque_opposes_the_speed_difference() -> None:
-    controller = SpeedSyncController(SpeedSyncConfig())
+    controller = SpeedSyncController(GAINS_6_30)
     controller.reset()
     # motor too fast for the target gear (dw > 0) -> negative torque, limited
     assert controller.update(50.0, 0.001) == -SpeedSyncConfig().torque_limit_nm
@@ -169,7 +172,7 @@ def test_speed_sync_torque_opposes_the_speed_difference() -> None:
 
 
 def test_speed_sync_holds_its_integral_while_the_inverter_delivers_less_than_requested() -> None:
-    config = SpeedSyncConfig()
+    config = GAINS_6_30
     limited = SpeedSyncController(config)
     delivering = SpeedSyncController(config)
     # dw 20 rad/s above the target: kp alone asks for -120 N·m

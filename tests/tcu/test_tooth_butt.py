@@ -8,11 +8,12 @@ import itertools
 import pytest
 from tcu_toy_plant import ToyPlant, run
 
-from tcu.config import SequencerConfig, TcuConfig, ToothButtConfig
+from tcu.config import SequencerConfig, SpeedSyncConfig, TcuConfig, ToothButtConfig
 from tcu.core import TcuCore
 from tcu.types import FaultCode, Gear, MotorMode, ShiftPhase, ShiftRequest, TcuOutputs
 
 P = ShiftPhase
+NO_ASSIST = TcuConfig(speed_sync=SpeedSyncConfig(engage_kp_nm_per_rad_s=0.0))
 
 
 def _shift_into_a_butt(
@@ -26,7 +27,8 @@ def _shift_into_a_butt(
     taken the speed difference away (nothing turns the teeth apart by itself) or left
     ``slip_rad_s`` in the target's sense; ``locked``: the dog gear cannot turn at all while
     they butt."""
-    core = TcuCore(config)
+    # the EM's assist off: the toy's contact alone sets dw (it stands for the synchronizer)
+    core = TcuCore(config or NO_ASSIST)
     toy = ToyPlant(
         tooth_butt_turn_rad=turn_rad,
         synchronised_at_contact=synchronised,
@@ -73,7 +75,7 @@ def test_a_tooth_butt_is_relieved_turned_by_a_motor_pulse_and_the_shift_complete
 
 
 def test_without_the_butt_handling_the_same_shift_times_out() -> None:
-    config = dataclasses.replace(TcuConfig(), tooth_butt=ToothButtConfig(attempts=0))
+    config = dataclasses.replace(NO_ASSIST, tooth_butt=ToothButtConfig(attempts=0))
     core, history = _shift_into_a_butt(config, locked=True)
     assert any(o.fault_code is FaultCode.ENGAGE_TIMEOUT for o in history)
     assert core.sequencer.butt_count == 0 and not _pulses(history)
@@ -117,7 +119,7 @@ def test_a_sleeve_that_stops_short_of_any_synchronizer_contact_is_not_a_butt() -
     assert core.sequencer.butt_count == 0 and not _pulses(history)
 
 
-def test_the_guard_allows_motor_torque_in_engage_only_under_a_relieved_unengaged_sleeve() -> None:
+def test_the_guard_allows_the_butt_pulse_only_under_a_relieved_unengaged_sleeve() -> None:
     from tcu.safety.guard import OutputGuard
 
     config = TcuConfig()
@@ -132,7 +134,9 @@ def test_the_guard_allows_motor_torque_in_engage_only_under_a_relieved_unengaged
         return out.motor_torque_request_nm
 
     assert torque(0.0, 0.002) == pytest.approx(limit)
-    assert torque(50.0, 0.002) == 0.0  # pushing into the teeth: no torque
+    # pushing into the teeth: no pulse (the assist may only turn the motor towards synchronism,
+    # and these +400 N·m turn it away)
+    assert torque(50.0, 0.002) == 0.0
     assert torque(0.0, config.geometry.engaged_threshold_m) == 0.0  # engaged: no torque
 
 
