@@ -101,6 +101,7 @@ class TcuCore:
         self.residual_min_rad_s = cfg.speed_sync.residual_min_rad_s
         self.engage_kp_nm_per_rad_s = cfg.speed_sync.engage_kp_nm_per_rad_s
         self.engage_torque_max_nm = cfg.speed_sync.engage_torque_max_nm
+        self.engage_deadband_rad_s = cfg.speed_sync.engage_deadband_rad_s
         self.first_contact_m = cfg.geometry.first_contact_m
         self.stall_push_force_n = cfg.tooth_butt.stall_push_force_n
         self.internal_error_count = 0
@@ -276,7 +277,8 @@ class TcuCore:
             if ratio is not None:
                 dw = inputs.motor_speed_rad_s / ratio - inputs.output_shaft_speed_rad_s
                 limit_nm = self.engage_torque_max_nm
-                assist_nm = -self.engage_kp_nm_per_rad_s * dw
+                beyond_rad_s = max(0.0, abs(dw) - self.engage_deadband_rad_s)
+                assist_nm = -self.engage_kp_nm_per_rad_s * math.copysign(beyond_rad_s, dw)
                 self.torque_command_nm = max(-limit_nm, min(limit_nm, assist_nm))
                 mode = MotorMode.TORQUE
         elif butt_stage == "pulse" and valid.inverter and valid.speed:

@@ -260,6 +260,25 @@ MUTANTS = (
         "return self.actuator_valid_s < self.config.sequencer.actuator_resume_hold_s - TIME_EPS_S",
         "return False",
     ),
+    # ---- the motor's help in ENGAGE (tcu/core.py, tcu/safety/guard.py)
+    Mutant(
+        "engage_assist_widens_the_speed_difference",
+        "tcu/core.py",
+        "assist_nm = -self.engage_kp_nm_per_rad_s * math.copysign(beyond_rad_s, dw)",
+        "assist_nm = self.engage_kp_nm_per_rad_s * math.copysign(beyond_rad_s, dw)",
+    ),
+    Mutant(
+        "engage_assist_never_given",
+        "tcu/core.py",
+        "assisting = phase is P.ENGAGE and reached",
+        "assisting = False",
+    ),
+    Mutant(
+        "guard_lets_the_assist_widen_the_speed_difference",
+        "tcu/safety/guard.py",
+        "return math.isfinite(dw) and torque_nm * dw <= 0.0",
+        "return math.isfinite(dw)",
+    ),
     # ---- the actuator side of the contract (plant_sim/nodes.py)
     Mutant(
         "actuator_keeps_force_without_commands",

@@ -18,7 +18,7 @@ STATED = re.findall(r"`(\w+)` \((\d+(?:\.\d+)?) (ms|s|m/s³|N·m per rad/s|N·m|
 
 
 def _shipped(key: str) -> float:
-    for section in (CONFIG.torque_shaping, CONFIG.driveline, CONFIG.sequencer):
+    for section in (CONFIG.torque_shaping, CONFIG.driveline, CONFIG.sequencer, CONFIG.speed_sync):
         if hasattr(section, key):
             return float(getattr(section, key))
     raise AssertionError(f"docs/shift-quality.md names `{key}`, which no section has")
@@ -41,3 +41,18 @@ def test_the_torque_rates_the_doc_states_follow_from_the_shipped_jerk() -> None:
     gear2 = torque_rate_limit_nm_s(CONFIG, CONFIG.geometry.gear2_ratio, jerk)
     assert f"gear 1:\n{round(gear1)} N·m/s" in DOC or f"gear 1: {round(gear1)} N·m/s" in DOC
     assert f"gear 2: {round(gear2)} N·m/s" in DOC
+
+
+def test_the_sport_calibration_is_the_shipped_one_with_faster_torque_phases() -> None:
+    import dataclasses
+
+    from tcu.config import load_config
+
+    sport = load_config(Path(__file__).resolve().parents[2] / "tcu" / "data" / "tcu_sport.toml")
+    faster = sport.torque_shaping.shift_jerk_max_m_s3
+    assert faster > CONFIG.torque_shaping.shift_jerk_max_m_s3
+    shaping = dataclasses.replace(
+        sport.torque_shaping, shift_jerk_max_m_s3=CONFIG.torque_shaping.shift_jerk_max_m_s3
+    )
+    assert dataclasses.replace(sport, torque_shaping=shaping) == CONFIG
+    assert f"sport calibration (`tcu/data/tcu_sport.toml`, {faster:g} m/s³)" in DOC

@@ -108,8 +108,13 @@ def test_in_engage_the_motor_takes_the_residual_away_once_the_sleeve_is_at_the_s
     assert all(x >= first_contact_m for x, _, _ in assisted)
     assert all(t * dw < 0.0 for _, dw, t in assisted)  # towards synchronism, never away
     kp = config.speed_sync.engage_kp_nm_per_rad_s
-    # what it asks is kp·dw (dw one cycle older than the position read with it)
-    assert any(t == pytest.approx(-kp * dw, rel=0.2) for _, dw, t in assisted)
+    deadband = config.speed_sync.engage_deadband_rad_s
+    # what it asks is kp·(dw beyond the deadband), dw one cycle older than the position
+    assert any(
+        t == pytest.approx(-kp * math.copysign(abs(dw) - deadband, dw), rel=0.2)
+        for _, dw, t in assisted
+    )
+    assert all(abs(dw) > 0.5 * deadband for _, dw, _ in assisted)
 
 
 def test_an_engage_assist_gain_of_zero_leaves_the_motor_off_in_engage() -> None:
