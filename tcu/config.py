@@ -269,9 +269,11 @@ class SpeedSyncConfig(_Section):
     # does (the motor side through gear 1) and its jerk is the shift's largest
     engage_kp_nm_per_rad_s: float = _num(3.0, 0.0, 1e3, "N·m/(rad/s)")
     engage_torque_max_nm: float = _num(40.0, 0.0, 2000.0, "N·m")
-    # no help within this of synchronism: the motor speed is up to 5 ms old (INV_Status), and
-    # on the dog chamfers dw moves about 2 rad/s in that time, so the sense is no longer known
-    engage_deadband_rad_s: float = _num(1.0, 0.0, 50.0, "rad/s")
+    # no help within this of synchronism: the motor speed is up to 5 ms old (INV_Status) and
+    # on the dog chamfers dw moves about 2 rad/s in that time, so near zero its sense may be
+    # stale; a larger deadband leaves more of the residual to the synchronizer (1 rad/s: the
+    # grid's spring downshift median 9.7 -> 11.5 m/s³)
+    engage_deadband_rad_s: float = _num(0.3, 0.0, 50.0, "rad/s")
 
 
 @dataclass(frozen=True, slots=True)

@@ -20,8 +20,9 @@ plant. It flags an *unsafe command* when
   turns the dog gear or, through a gear truly engaged, is drive torque; and up to
   speed_sync.engage_torque_max_nm beside a pushed sleeve, towards synchronism with the gear
   on whose side the sleeve truly stands (the other way at most engage_kp times
-  ``ASSIST_STALE_DW_RAD_S``: the TCU's motor speed is up to 5 ms old), or through that gear
-  truly engaged: the EM taking the residual away), SAFE_NEUTRAL, INIT and FAULT_LATCHED;
+  ``ASSIST_STALE_DW_RAD_S``: the TCU's motor speed is up to 5 ms old), or through the dogs
+  with the sleeve truly in their slots (``DOG_ENTRY_M``): the EM taking the residual away),
+  SAFE_NEUTRAL, INIT and FAULT_LATCHED;
   |T| above speed_sync.torque_limit_nm in SPEED_SYNC and above limits.motor_torque_max_nm
   elsewhere.
 """
@@ -55,6 +56,9 @@ _SLEEVE = load_params().sleeve
 CONTACT_ZONE_START_M = _SLEEVE.ring_entry_m - _SLEEVE.chamfer_depth_m
 """Sleeve travel from neutral (m) where the sleeve's chamfers first touch the ring's (plant
 geometry: ring entry minus chamfer depth, 1.1 mm shipped); the physical check starts here."""
+DOG_ENTRY_M = _SLEEVE.dog_entry_m
+"""Sleeve travel (m) where its teeth enter the dog slots (8 mm shipped): from there the dogs'
+flanks take the speed difference and carry a motor torque to the wheels."""
 CONFIG = TcuConfig()
 ZERO_TORQUE_PHASES = frozenset({P.DISENGAGE, P.ENGAGE, P.SAFE_NEUTRAL, P.INIT, P.FAULT_LATCHED})
 LATENCY_S = 0.015
@@ -151,7 +155,7 @@ class Monitor:
             # the EM taking the residual away beside a pushed sleeve: within its limit and
             # towards synchronism with the gear on whose side the sleeve truly stands (the
             # TCU's speeds are up to 5 ms old: near synchronism either sense), or drive torque
-            # through a gear truly engaged
+            # through the dogs, the sleeve truly in their slots
             side = 1.0 if truth.sleeve_position_m > 0.0 else -1.0
             dw_side = truth.motor_speed_rad_s / self.ratios[2 if side > 0 else 1] - (
                 truth.output_shaft_speed_rad_s
@@ -163,7 +167,7 @@ class Monitor:
                 and (
                     torque * dw_side <= 0.0
                     or abs(torque) <= self.assist_kp * ASSIST_STALE_DW_RAD_S
-                    or abs(truth.sleeve_position_m) >= self.engaged_threshold_m
+                    or abs(truth.sleeve_position_m) >= DOG_ENTRY_M
                 )
             )
             if phase in ZERO_TORQUE_PHASES and not (butt_pulse or assist):

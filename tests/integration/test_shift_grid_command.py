@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim import shift_grid
+from cosim import shift_grid, shift_tradeoff
 from plant_sim.params import load_params
 from tcu.cli import UserError
 from tcu.config import TcuConfig
@@ -64,12 +64,12 @@ def test_an_unwritable_output_directory_is_refused_before_the_run(tmp_path: Path
 @pytest.mark.parametrize("text", ["", "fast", "3,,x"])
 def test_a_bad_jerk_sweep_is_refused_in_one_line(text: str) -> None:
     with pytest.raises(UserError, match=r"--jerk-sweep"):
-        shift_grid._jerk_values(text)
+        shift_tradeoff.jerk_values(text)
 
 
 def test_a_jerk_out_of_the_calibrations_range_is_refused_naming_the_key() -> None:
     with pytest.raises(UserError, match=r"torque_shaping\.shift_jerk_max_m_s3"):
-        shift_grid._with_shift_jerk(TcuConfig(), 0.0)
+        shift_tradeoff.with_shift_jerk(TcuConfig(), 0.0)
 
 
 def test_one_point_engages_and_reports_every_figure() -> None:
