@@ -28,7 +28,7 @@ from tcu.control.driveline import (
     damping_torque_nm,
     torque_rate_limit_nm_s,
 )
-from tcu.control.speed_sync import SpeedSyncController
+from tcu.control.speed_sync import SpeedSyncController, speed_difference_rad_s
 from tcu.control.strategies import ForceStrategy, make_disengage_strategy, make_strategy
 from tcu.safety.guard import OutputGuard
 from tcu.sequencer.sequencer import Sequencer, Validity, gear_from_position
@@ -262,7 +262,9 @@ class TcuCore:
             target_rad_s = seq.sync_target_rad_s(inputs, valid)
             if ratio is not None and math.isfinite(target_rad_s):
                 if self.speed_sync_torque_mode:
-                    dw = inputs.motor_speed_rad_s / ratio - inputs.output_shaft_speed_rad_s
+                    dw = speed_difference_rad_s(
+                        inputs.motor_speed_rad_s, ratio, inputs.output_shaft_speed_rad_s
+                    )
                     self.torque_command_nm = self.speed_sync.update(
                         dw - target_rad_s, dt_s, inputs.motor_torque_nm
                     )
@@ -275,7 +277,9 @@ class TcuCore:
             ratio = self.ratios.get(seq.target_gear)
             self.torque_command_nm = 0.0
             if ratio is not None:
-                dw = inputs.motor_speed_rad_s / ratio - inputs.output_shaft_speed_rad_s
+                dw = speed_difference_rad_s(
+                    inputs.motor_speed_rad_s, ratio, inputs.output_shaft_speed_rad_s
+                )
                 limit_nm = self.engage_torque_max_nm
                 beyond_rad_s = max(0.0, abs(dw) - self.engage_deadband_rad_s)
                 assist_nm = -self.engage_kp_nm_per_rad_s * math.copysign(beyond_rad_s, dw)
@@ -290,7 +294,9 @@ class TcuCore:
             if seq.butt_reversed:
                 target_rad_s = -target_rad_s  # that way the teeth did not turn apart
             if ratio is not None and math.isfinite(target_rad_s):
-                dw = inputs.motor_speed_rad_s / ratio - inputs.output_shaft_speed_rad_s
+                dw = speed_difference_rad_s(
+                    inputs.motor_speed_rad_s, ratio, inputs.output_shaft_speed_rad_s
+                )
                 # full pulse torque until the least residual is reached, then none (never back;
                 # the torque's lag and the 5 ms speed samples carry dw about 2 rad/s further,
                 # which must stay inside the guard's engagement limit)
