@@ -20,6 +20,9 @@ Fixtures for later tests:
 * ``socketcan_bus`` -> can.BusABC: a python-can SocketCAN bus on the interface.
 * ``module_candump_capture`` -> the same factory as ``candump_capture``, for module-scoped
   fixtures (one long run shared by several tests); captures end at the module's teardown.
+* ``plant_kernel_cached`` -> None: the plant's compiled kernel is in numba's cache for this
+  CPU before a test starts ``plant-sim`` and times it (compiling under the guest's emulated
+  CPU takes minutes, and the first service run would pay it inside its bounds).
 """
 
 from __future__ import annotations
@@ -281,3 +284,15 @@ def socketcan_bus(vcan_channel: str) -> Iterator[can.BusABC]:
         yield bus
     finally:
         bus.shutdown()
+
+
+@pytest.fixture(scope="session")
+def plant_kernel_cached() -> None:
+    """One plant step in this process, so numba compiles the kernel for this CPU and caches
+    it beside the sources (the project tree is writable in the VM); services started later
+    load it from there."""
+    from plant_sim.params import load_params
+    from plant_sim.plant import MotorMode, Plant, PlantInputs
+
+    plant = Plant(load_params(), "spring", initial_gear=1, vehicle_speed_m_s=10.0)
+    plant.step(PlantInputs(0.0, False, MotorMode.TORQUE, 0.0), 1e-3)

@@ -37,7 +37,7 @@ from tcu.types import ActuatorState, ShiftPhase
 pytestmark = pytest.mark.timeout(900)
 
 DURATION_S = 0.9
-"""Simulated time of both runs: ENGAGE of the shift requested at 0.1 s starts near 0.65 s."""
+"""Simulated time of both runs: ENGAGE of the shift requested at 0.1 s starts near 0.71 s."""
 ACTUATOR_COMMAND_TIMEOUT_TICKS = 10
 """The actuator's TCU_ShiftCmd timeout: 10 x its 1 ms cycle (docs/faults.md)."""
 LOCKSTEP_TRANSPORT_TICKS = 2
@@ -62,12 +62,19 @@ PUSH_WINDOW_TICKS = 5
 """The TCU must have commanded a force within this many ticks before it died."""
 
 
-def wait_for_engagement_push(bus: can.BusABC, codec: Codec, timeout_s: float) -> float | None:
+def wait_for_engagement_push(
+    bus: can.BusABC, codec: Codec, timeout_s: float, *processes: ServiceProcess
+) -> float | str:
     """Read the bus until TCU_Status has shown ENGAGE and a TCU_ShiftCmd with an enabled,
-    nonzero force follows; that force (N), or None when ``timeout_s`` passes first."""
-    deadline = time.monotonic() + timeout_s
+    nonzero force follows: that force (N). Otherwise, once ``timeout_s`` has passed or one of
+    ``processes`` has ended, why not: the last phase seen and the time spent watching."""
+    started_s = time.monotonic()
     engaging = False
-    while time.monotonic() < deadline:
+    last_phase = "none"
+    while time.monotonic() < started_s + timeout_s:
+        ended = [p.name for p in processes if p.process.poll() is not None]
+        if ended:
+            return f"{', '.join(ended)} ended; last TCU phase on the bus: {last_phase}"
         frame = bus.recv(0.5)
         if frame is None:
             continue
@@ -76,12 +83,14 @@ def wait_for_engagement_push(bus: can.BusABC, codec: Codec, timeout_s: float) ->
             continue
         name, values = decoded
         if name == "TCU_Status":
-            engaging = int(values["ShiftPhase"]) == ShiftPhase.ENGAGE
+            phase = int(values["ShiftPhase"])
+            last_phase = ShiftPhase(phase).name
+            engaging = phase == ShiftPhase.ENGAGE
         elif name == "TCU_ShiftCmd" and engaging:
             force_n = float(values["ShiftForceRequest_N"])
             if int(values["ShiftActuatorEnable"]) and force_n != 0.0:
                 return force_n
-    return None
+    return f"{timeout_s:g} s watched; last TCU phase on the bus: {last_phase}"
 
 
 def sent(frames: list[TickedFrame], sender: str, message: str) -> list[TickedFrame]:
@@ -98,6 +107,7 @@ def test_killing_the_tcu_mid_engagement_makes_the_actuator_drop_its_force(
     socketcan_bus: can.BusABC,
     vcan_channel: str,
     tmp_path: Path,
+    plant_kernel_cached: None,
 ) -> None:
     codec = Codec()
     common = lockstep_args(tmp_path, LOCKSTEP_CONFIG, vcan_channel, DURATION_S)
@@ -105,9 +115,9 @@ def test_killing_the_tcu_mid_engagement_makes_the_actuator_drop_its_force(
     plant = ServiceProcess("plant", [cli("plant-sim"), "run", *common], tmp_path)
     tcu = ServiceProcess("tcu", [cli("tcu"), "run", *common], tmp_path)
     try:
-        pushed_n = wait_for_engagement_push(socketcan_bus, codec, WATCH_TIMEOUT_S)
-        if pushed_n is None:
-            fail_with("the TCU never pushed in ENGAGE", tcu, plant)
+        pushed = wait_for_engagement_push(socketcan_bus, codec, WATCH_TIMEOUT_S, tcu, plant)
+        if isinstance(pushed, str):
+            fail_with(f"the TCU never pushed in ENGAGE ({pushed})", tcu, plant)
         tcu.kill()  # SIGKILL: no safe-stop frames, no clean close
         plant_rc = plant.wait(RUN_TIMEOUT_S)
     finally:
@@ -117,7 +127,7 @@ def test_killing_the_tcu_mid_engagement_makes_the_actuator_drop_its_force(
     assert tcu.process.returncode == -9, tcu.describe()
     if plant_rc != 0:
         fail_with(f"plant exit status {plant_rc}", tcu, plant)
-    print(f"killed the TCU after a {pushed_n:.1f} N engagement push")
+    print(f"killed the TCU after a {pushed:.1f} N engagement push")
 
     ticked = assign_ticks(cantools_decode(capture_path, DECODE_TIMEOUT_S), codec)
     commands = sent(ticked, "TCU", "TCU_ShiftCmd")

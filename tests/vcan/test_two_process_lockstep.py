@@ -121,6 +121,7 @@ def lockstep_run(
     module_candump_capture: Callable[..., Any],
     vcan_channel: str,
     tmp_path_factory: pytest.TempPathFactory,
+    plant_kernel_cached: None,
 ) -> Iterator[LockstepRun]:
     codec = Codec()
     folder = tmp_path_factory.mktemp("lockstep")

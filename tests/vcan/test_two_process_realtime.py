@@ -113,6 +113,7 @@ def realtime_run(
     module_candump_capture: Callable[..., Any],
     vcan_channel: str,
     tmp_path_factory: pytest.TempPathFactory,
+    plant_kernel_cached: None,
 ) -> Iterator[RealtimeRun]:
     codec = Codec()
     folder = tmp_path_factory.mktemp("realtime")

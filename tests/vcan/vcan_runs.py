@@ -15,6 +15,7 @@ import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NoReturn
 
 import pytest
 
@@ -95,7 +96,7 @@ def cli(name: str) -> str:
     return str(BIN_DIR / name)
 
 
-def fail_with(message: str, *processes: ServiceProcess) -> None:
+def fail_with(message: str, *processes: ServiceProcess) -> NoReturn:
     """Fail the test with ``message`` and each process's command line, stdout and stderr."""
     pytest.fail(message + "\n" + "\n".join(p.describe() for p in processes), pytrace=False)
 
