@@ -34,7 +34,9 @@ from vcan_runs import (
 from can_io.codec import Codec
 from tcu.types import ActuatorState, ShiftPhase
 
-pytestmark = pytest.mark.timeout(900)
+# the first test to need the plant_kernel_cached fixture pays its compile (minutes under the
+# guest's emulated CPU) inside this bound too: 880 s measured on a loaded host
+pytestmark = pytest.mark.timeout(1800)
 
 DURATION_S = 0.9
 """Simulated time of both runs: ENGAGE of the shift requested at 0.1 s starts near 0.71 s."""
@@ -54,7 +56,7 @@ lockstep_startup_timeout_s = 300.0
 lockstep_peer_timeout_s = 30.0
 """
 # every wait bounded so that together (with the 30 s peer timeout) they stay inside the
-# test's 900 s: a hang fails with its own message
+# test's bound: a hang fails with its own message
 WATCH_TIMEOUT_S = 300.0
 RUN_TIMEOUT_S = 300.0
 DECODE_TIMEOUT_S = 180.0
