@@ -9,6 +9,7 @@ resumes.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import os
 from collections.abc import Callable, Iterable, Sequence
@@ -277,9 +278,50 @@ ROW_KEYS = (
 )
 
 
-def result_rows(sweep: Sweep, results: Sequence[PointResult]) -> list[dict[str, Any]]:
+# The tooth phase at engagement start is a condition the paper does not print; in a vehicle it
+# is random. ``--phase-band N`` runs every point at N phases as well and reports each figure's
+# [min, median, max] over them: the median is what a user should expect.
+PHASE_PARAMETER = "sleeve.initial_phase_fraction"
+PHASE_BAND_MAX = 64
+BAND_KEYS = {"t_s_band_s": "t_s_s", "jerk_band_m_s3": "jerk_max_m_s3"}
+
+
+def phase_fractions(n: int) -> tuple[float, ...]:
+    """``n`` >= 2 initial tooth phases evenly over a half pitch: from the gap centre (0) to
+    the tooth tip (1), fractions of ``sleeve.initial_phase_fraction``."""
+    if not 2 <= n <= PHASE_BAND_MAX:
+        raise ValueError(f"--phase-band must be within [2, {PHASE_BAND_MAX}], got {n}")
+    return tuple(k / (n - 1) for k in range(n))
+
+
+def at_phase(spec: PointSpec, fraction: float) -> PointSpec:
+    """``spec`` at another initial tooth phase (no trace kept: the band needs figures)."""
+    return dataclasses.replace(
+        spec,
+        overrides=(*spec.overrides, (PHASE_PARAMETER, fraction)),
+        label=f"{spec.label} @ phase {fraction:.3g}",
+        keep_trace=False,
+    )
+
+
+def band(values: Iterable[float]) -> list[float]:
+    """[min, median, max] of the finite values (a run that never engaged: NaN); all NaN when
+    none is finite."""
+    finite = sorted(v for v in values if math.isfinite(v))
+    if not finite:
+        return [math.nan, math.nan, math.nan]
+    return [finite[0], float(np.median(finite)), finite[-1]]
+
+
+def result_rows(
+    sweep: Sweep,
+    results: Sequence[PointResult],
+    phase_results: Sequence[Sequence[PointResult]] = (),
+) -> list[dict[str, Any]]:
+    """One row per point; with ``phase_results`` (each point's runs over the phase band) also
+    ``phase_band_engaged`` (how many of them engaged) and the bands of :data:`BAND_KEYS`."""
     rows = []
-    for r in results:
+    for i, r in enumerate(results):
         row: dict[str, Any] = {
             "experiment": sweep.name,
             "label": r.spec.label,
@@ -290,6 +332,12 @@ def result_rows(sweep: Sweep, results: Sequence[PointResult]) -> list[dict[str, 
         for k in ROW_KEYS:
             row[k] = r.metrics[k]
         row["engaged"] = r.metrics["engaged"]
+        if phase_results:
+            runs = phase_results[i]
+            row["phase_band_phases"] = len(runs)
+            row["phase_band_engaged"] = sum(bool(run.metrics["engaged"]) for run in runs)
+            for key, metric in BAND_KEYS.items():
+                row[key] = band(float(run.metrics[metric]) for run in runs)
         rows.append(row)
     return rows
 
@@ -307,7 +355,15 @@ def format_table(sweep: Sweep, rows: Sequence[dict[str, Any]]) -> str:
         "impact [m/s]",
         "W_fric [J]",
     )
-    lines = [head, f"  {'case':>14} " + " ".join(f"{c:>12}" for c in cols)]
+    header = [f"{c:>12}" for c in cols]
+    banded = bool(rows) and "t_s_band_s" in rows[0]
+    if banded:
+        header += [f"{'phases engaged':>14}", f"{'t_s band [s]':>22}", f"{'jerk band':>22}"]
+        head += (
+            f"  band: min / median / max over {rows[0]['phase_band_phases']} initial tooth "
+            "phases (a half pitch)\n"
+        )
+    lines = [head, f"  {'case':>14} " + " ".join(header)]
     for row in rows:
         cells = []
         for k in ROW_KEYS:
@@ -317,8 +373,18 @@ def format_table(sweep: Sweep, rows: Sequence[dict[str, Any]]) -> str:
                 if isinstance(v, float) and math.isfinite(v)
                 else f"{'not engaged' if k == 't_s_s' else 'nan':>12}"
             )
+        if banded:
+            engaged = f"{row['phase_band_engaged']} of {row['phase_band_phases']}"
+            cells.append(f"{engaged:>14}")
+            cells.extend(_format_band(row[key]) for key in BAND_KEYS)
         lines.append(f"  {row['label']:>14} " + " ".join(cells))
     return "\n".join(lines)
+
+
+def _format_band(values: Sequence[float]) -> str:
+    if not all(math.isfinite(v) for v in values):
+        return f"{'none engaged':>22}"
+    return f"{values[0]:>6.4f} {values[1]:>6.4f} {values[2]:>6.4f}".rjust(22)
 
 
 def write_outputs(
@@ -409,8 +475,22 @@ def run_sweep(
     progress: Callable[[int], None] | None = None,
     store: ResultStore | None = None,
     scheduler: str | None = None,
+    phase_band: int | None = None,
 ) -> SweepOutcome:
+    """The sweep's points (with ``phase_band`` N: each also at N initial tooth phases, all in
+    one parallel run), their rows and results."""
     sweep = SWEEPS[name]
     specs = sweep_specs(sweep, params, values, jerk, keep_traces)
-    results = map_points(specs, workers, progress, store=store, scheduler=scheduler)
-    return SweepOutcome(sweep, result_rows(sweep, results), results)
+    fractions = phase_fractions(phase_band) if phase_band is not None else ()
+    variants = [at_phase(spec, f) for spec in specs for f in fractions]
+    every = map_points([*specs, *variants], workers, progress, store=store, scheduler=scheduler)
+    results, rest = every[: len(specs)], every[len(specs) :]
+    n = len(fractions)
+    phase_results = [rest[i * n : (i + 1) * n] for i in range(len(specs))] if n else []
+    return SweepOutcome(sweep, result_rows(sweep, results, phase_results), results)
+
+
+def point_count(name: str, values: Sequence[float] | None, phase_band: int | None) -> int:
+    """How many simulations ``run_sweep`` runs (for a progress bar)."""
+    points = 2 if name == "compare" else len(values if values is not None else SWEEPS[name].values)
+    return points * (1 + (phase_band or 0))

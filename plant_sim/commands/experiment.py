@@ -79,6 +79,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="controllers only: TCU calibration TOML with the strategies' gains "
         "(default: tcu/data/tcu_default.toml, Table 9)",
     )
+    parser.add_argument(
+        "--phase-band",
+        type=int,
+        default=None,
+        metavar="N",
+        help="also run every point at N initial tooth phases across a half pitch (2-64) and "
+        "add each figure's min / median / max over them (t_s_band_s, jerk_band_m_s3): the "
+        "phase is not printed in the paper and random in a vehicle",
+    )
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -91,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
                 ("--results", args.results),
                 ("--scheduler", args.scheduler),
                 ("--workers", args.workers),
+                ("--phase-band", args.phase_band),
             )
             if value is not None
         ]
@@ -99,7 +109,14 @@ def run(args: argparse.Namespace) -> int:
     elif args.tcu_config is not None:
         raise UserError("--tcu-config applies only to the controllers experiment")
     from plant_sim.cluster import ClusterError
-    from plant_sim.experiments import SWEEPS, format_table, run_sweep, write_outputs
+    from plant_sim.experiments import (
+        SWEEPS,
+        format_table,
+        phase_fractions,
+        point_count,
+        run_sweep,
+        write_outputs,
+    )
     from plant_sim.metrics import JerkEvaluation
     from plant_sim.params import ParameterError, load_params
     from plant_sim.sweep_store import ResultStore, StoreError
@@ -129,6 +146,16 @@ def run(args: argparse.Namespace) -> int:
             ) from None
     if args.workers is not None and args.workers < 1:
         raise UserError("--workers must be >= 1")
+    if args.phase_band is not None:
+        if args.name == "compare":
+            raise UserError(
+                "--phase-band applies to the engagement experiments (stiffness, speed-diff, "
+                "inertia, force), not to compare's whole shifts"
+            )
+        try:
+            phase_fractions(args.phase_band)
+        except ValueError as exc:
+            raise UserError(str(exc)) from None
     store = None
     if args.results is not None:
         try:
@@ -136,9 +163,7 @@ def run(args: argparse.Namespace) -> int:
         except StoreError as exc:
             raise UserError(str(exc)) from None
     sweep = SWEEPS[args.name]
-    n_points = len(values) if values is not None else len(sweep.values)
-    if args.name == "compare":
-        n_points = 2
+    n_points = point_count(args.name, values, args.phase_band)
     bar = None
     if not args.no_progress and not args.json and sys.stderr.isatty():
         from tqdm import tqdm
@@ -156,6 +181,7 @@ def run(args: argparse.Namespace) -> int:
             progress=bar.update if bar else None,
             store=store,
             scheduler=scheduler_of(args.scheduler),
+            phase_band=args.phase_band,
         )
     except (ParameterError, ValueError, ClusterError, OSError) as exc:
         raise UserError(str(exc)) from None
@@ -174,25 +200,17 @@ def run(args: argparse.Namespace) -> int:
             bar.close()
     elapsed = time.perf_counter() - t0
     if args.json:
-        clean = [
-            {
-                k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                for k, v in row.items()
-            }
-            for row in outcome.rows
-        ]
+        clean = [{k: _json_value(v) for k, v in row.items()} for row in outcome.rows]
         print(json.dumps(clean, indent=2))
     else:
         print(format_table(sweep, outcome.rows))
         scheduler = scheduler_of(args.scheduler)
         where = f" on the Dask cluster {scheduler}" if scheduler else ""
-        print(f"  ({len(outcome.rows)} points in {elapsed:.1f} s{where})")
+        runs = f", {n_points} runs" if n_points != len(outcome.rows) else ""
+        print(f"  ({len(outcome.rows)} points{runs} in {elapsed:.1f} s{where})")
         if store is not None:
             ran = store.added
-            print(
-                f"  results: {args.results} "
-                f"({len(outcome.rows) - ran} taken from it, {ran} run now)"
-            )
+            print(f"  results: {args.results} ({n_points - ran} taken from it, {ran} run now)")
     if args.out is not None:
         try:
             written = write_outputs(sweep, outcome.results, outcome.rows, args.out, jerk)
@@ -202,3 +220,12 @@ def run(args: argparse.Namespace) -> int:
             if not args.json:
                 print(f"  wrote {path}")
     return 0
+
+
+def _json_value(value: object) -> object:
+    """NaN and infinities as null (JSON has none), inside a band's list too."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, list):
+        return [_json_value(v) for v in value]
+    return value
