@@ -168,9 +168,10 @@ class SequencerConfig(_Section):
     force_envelope_s: float = _num(0.006, 0.001, 0.1, "s")
     force_excess_tolerance_n: float = _num(80.0, 1.0, 10000.0, "N")
     force_excess_time_s: float = _num(0.001, 0.001, 1.0, "s")
-    # a push (modelled force past force_echo_threshold_n) that SAC_Status echoes only after
-    # more than force_echo_max_frames fresh frames shows values older than they look (frames
-    # held up on the way); an actuator reports it within a frame or two
+    # a push (modelled force past force_echo_threshold_n, from rest or reversed) that
+    # SAC_Status echoes only after more than force_echo_max_frames fresh frames shows values
+    # older than they look (frames held up on the way); an actuator reports it within a frame
+    # or two
     force_echo_threshold_n: float = _num(5.0, 0.1, 1000.0, "N")
     force_echo_max_frames: int = _num(1, 1, 100, "")
     # a position reading must move as the reported velocity says: between two fresh frames

@@ -1,10 +1,12 @@
 """Force echo: how many fresh SAC_Status frames it takes the reported force to follow a push.
 
 A push starts when the modelled actuator force (the commands through the actuator's lag)
-grows past ``threshold_n`` from rest. An actuator reports that force within a frame or two;
-frames held up on the way (a queue ahead of them, delays below the RX timeout) keep arriving
-every cycle and still show the sleeve before the push. So a push that ``max_frames`` fresh
-frames in a row do not echo means the SAC_Status values are older than they look. Cycles
+grows past ``threshold_n`` in a sense the reported force does not show yet: from rest, or a
+reversal of a push (the disengagement's loop reverses as it brakes the sleeve). An actuator
+reports that force within a frame or two; frames held up on the way (a queue ahead of them,
+delays below the RX timeout) keep arriving every cycle and still show the sleeve before the
+push. So a push that ``max_frames`` fresh frames in a row do not echo means the SAC_Status
+values are older than they look. Cycles
 without a fresh frame do not count (a sender that stalls is the RX timeout's business), and a
 push that is never echoed at all (a jammed actuator reporting 0 N) is left to the phase
 timeouts: only an echo that comes late is evidence. Pure and allocation-free per cycle.
@@ -32,8 +34,9 @@ class ForceEcho:
         """Take this cycle's modelled and reported force; True once an echo came late."""
         if self.direction == 0.0:
             self.late = False
-            if abs(model_n) >= self.threshold_n and abs(reported_n) < self.threshold_n:
-                self.direction = 1.0 if model_n > 0.0 else -1.0
+            sense = 1.0 if model_n > 0.0 else -1.0
+            if abs(model_n) >= self.threshold_n and reported_n * sense < self.threshold_n:
+                self.direction = sense
                 self.waiting_frames = 0
             return False
         if model_n * self.direction < self.threshold_n:

@@ -749,10 +749,10 @@ class Sequencer:
         return self.force_excess_s >= cfg.force_excess_time_s - TIME_EPS_S
 
     def _force_echo_late(self, inputs: TcuInputs, valid: Validity, dt_s: float) -> bool:
-        """True when SAC_Status echoed the start of a push only after more than
-        ``sequencer.force_echo_max_frames`` fresh frames (see :mod:`.force_echo`): its values,
-        the position among them, are older than they look. In DISENGAGE, whose loop on a
-        free sleeve such a delay makes unstable (elsewhere an actuator building its force
+        """True when SAC_Status echoed the start or the reversal of a push only after more
+        than ``sequencer.force_echo_max_frames`` fresh frames (see :mod:`.force_echo`): its
+        values, the position among them, are older than they look. In DISENGAGE, whose loop
+        on a free sleeve such a delay makes unstable (elsewhere an actuator building its force
         slowly, against a blocker or weakened, echoes late as well)."""
         if self.phase is not P.DISENGAGE or not valid.actuator:
             self.force_echo.reset()

@@ -38,7 +38,7 @@ from can_io.faulty_bus import FrameFault
 from cosim.run import CosimResult, CosimScenario, run_cosim
 from plant_sim.faults import PlantFault, PlantFaultInjector
 from plant_sim.nodes import ShiftEvent
-from plant_sim.params import load_params
+from plant_sim.params import PlantParams, load_params
 from plant_sim.service import PlantService
 from tcu.config import TcuConfig
 from tcu.service import TcuService
@@ -240,6 +240,7 @@ def run_faults(
     duration_s: float | None = None,
     record_path: Path | None = None,
     seed: int = 0,
+    plant_params: PlantParams | None = None,
 ) -> FaultRun:
     if duration_s is not None:
         scenario = CosimScenario(
@@ -254,6 +255,7 @@ def run_faults(
     monitor = Monitor()
     result = run_cosim(
         scenario,
+        plant_params=plant_params,
         plant_frame_faults=plant_frame,
         tcu_frame_faults=tcu_frame,
         plant_faults=PlantFaultInjector(plant, seed=seed) if plant else None,
@@ -264,9 +266,11 @@ def run_faults(
 
 
 @lru_cache(maxsize=4)
-def baseline_entries(scenario: CosimScenario = UPSHIFT) -> dict[ShiftPhase, float]:
+def baseline_entries(
+    scenario: CosimScenario = UPSHIFT, plant_params: PlantParams | None = None
+) -> dict[ShiftPhase, float]:
     """First entry time (s) of each phase in the fault-free run: where faults are placed."""
-    run = run_faults(scenario=scenario)
+    run = run_faults(scenario=scenario, plant_params=plant_params)
     entries: dict[ShiftPhase, float] = {}
     for change in run.result.phases:
         entries.setdefault(change.phase, change.time_s)

@@ -149,6 +149,12 @@ MUTANTS = (
         "self.late = False",
     ),
     Mutant(
+        "force_echo_only_from_rest",
+        "tcu/sequencer/force_echo.py",
+        "reported_n * sense < self.threshold_n",
+        "abs(reported_n) < self.threshold_n",
+    ),
+    Mutant(
         "guard_bounce_ignored",
         "tcu/safety/guard.py",
         "return reach_m >= self.first_contact_m",

@@ -50,3 +50,29 @@ def test_an_echo_in_the_other_direction_is_no_echo() -> None:
     # frames still showing an older push the other way
     assert not any(echo.update(-200.0, 150.0, fresh=True) for _ in range(4))
     assert echo.update(-220.0, -40.0, fresh=True)
+
+
+def _reverse(echo: ForceEcho, reported_after_frames: int) -> bool:
+    """A steady 200 N push, echoed, reversed to -200 N; the reversal's echo in the frame
+    ``reported_after_frames`` fresh frames on (the frames before still show the old push
+    decaying). True when flagged."""
+    flagged = echo.update(200.0, 0.0, fresh=True)
+    flagged |= echo.update(200.0, 200.0, fresh=True)  # the push from rest, echoed at once
+    flagged |= echo.update(-60.0, 190.0, fresh=True)  # the model reverses past -5 N
+    for _ in range(reported_after_frames):
+        flagged |= echo.update(-180.0, 120.0, fresh=True)
+    flagged |= echo.update(-200.0, -40.0, fresh=True)
+    return flagged
+
+
+def test_a_reversal_echoed_in_the_next_frames_is_not_late() -> None:
+    for frames in (0, 1, 2):
+        assert not _reverse(ForceEcho(threshold_n=5.0, max_frames=2), frames)
+
+
+def test_a_reversal_echoed_after_more_fresh_frames_is_late() -> None:
+    # frames held up behind another message's delay show the old push for as long as the
+    # loop has been pushing the other way: the loop's reversal is as good a probe as a start
+    echo = ForceEcho(threshold_n=5.0, max_frames=2)
+    assert _reverse(echo, 3)
+    assert echo.late
