@@ -12,7 +12,7 @@ from __future__ import annotations
 import csv
 import io
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,6 +28,7 @@ from plant_sim.params import (
     params_to_dict,
     with_overrides,
 )
+from plant_sim.phase_fit import ConditionKey, FittedPhase, fit_phases, with_phase
 
 DEFAULT_DATA_PATH = Path(__file__).parent / "data" / "paper_tables.csv"
 METRICS = ("t_s_s", "t_p_s", "jerk_max_m_s3", "jerk_engagement_max_m_s3", "work_j")
@@ -188,6 +189,8 @@ def parse_free(spec: str) -> FreeParameter:
 class CellReport:
     row: MeasuredRow
     model: float
+    phase: FittedPhase | None = None
+    """The initial tooth phase fitted for the row's condition (``--fit-phase``), if any."""
 
     @property
     def error(self) -> float:
@@ -204,22 +207,34 @@ def evaluate(
     workers: int | None = None,
     jerk: JerkEvaluation = DEFAULT_JERK,
     scheduler: str | None = None,
+    phases: Mapping[ConditionKey, FittedPhase] | None = None,
 ) -> list[CellReport]:
     """Simulate every distinct condition once and report each runnable row's model value
-    (on a Dask cluster if ``scheduler`` is a scheduler address or "local")."""
+    (on a Dask cluster if ``scheduler`` is a scheduler address or "local"); a condition in
+    ``phases`` runs at its fitted initial tooth phase."""
+    phases = phases or {}
     runnable = [r for r in rows if r.runnable]
-    keys: list[tuple[Any, ...]] = []
+    keys: list[ConditionKey] = []
     for r in runnable:
         if r.condition_key() not in keys:
             keys.append(r.condition_key())
     base = params_to_dict(params)
-    specs = [PointSpec(base, k[0], k[1], k[2], k[3], k[4], jerk=jerk) for k in keys]
+    specs = [
+        PointSpec(base, *(with_phase(k, phases[k].fraction) if k in phases else k), jerk=jerk)
+        for k in keys
+    ]
     results = dict(zip(keys, map_points(specs, workers, scheduler=scheduler), strict=True))
     out = []
     for r in runnable:
         res = results[r.condition_key()]
         v = res.metrics[r.metric]
-        out.append(CellReport(r, float(v) if isinstance(v, float | int) else math.nan))
+        out.append(
+            CellReport(
+                r,
+                float(v) if isinstance(v, float | int) else math.nan,
+                phases.get(r.condition_key()),
+            )
+        )
     return out
 
 
@@ -254,10 +269,14 @@ def fit(
     log: Callable[[str], None] | None = None,
     method: str = "least_squares",
     scheduler: str | None = None,
+    fit_phase: bool = False,
 ) -> FitResult:
     """Fit ``free`` parameters (log-scaled, bounded) to the fit rows, minimising the sum of
     squared relative errors: ``method`` "least_squares" (scipy trf, finite differences) or
-    "nelder-mead" (derivative-free, more robust against contact-event discontinuities)."""
+    "nelder-mead" (derivative-free, more robust against contact-event discontinuities).
+    ``fit_phase``: at every evaluation each engagement condition first gets the initial tooth
+    phase that meets its measured t_s (:mod:`plant_sim.phase_fit`), so the parameters are
+    fitted to the other figures at those phases."""
     if method not in ("least_squares", "nelder-mead"):
         raise DataError(f"method must be least_squares or nelder-mead, got {method!r}")
     from scipy.optimize import least_squares
@@ -278,7 +297,9 @@ def fit(
     def fun(x: np.ndarray) -> np.ndarray:
         nonlocal n_eval
         n_eval += 1
-        res = residuals(evaluate(with_x(x), fit_rows, workers, jerk, scheduler))
+        candidate = with_x(x)
+        phases = fit_phases(candidate, fit_rows, workers, jerk, scheduler) if fit_phase else None
+        res = residuals(evaluate(candidate, fit_rows, workers, jerk, scheduler, phases))
         if log:
             vals = ", ".join(
                 f"{f.name.split('.')[-1]}={math.exp(v):.4g}" for f, v in zip(free, x, strict=True)
@@ -317,7 +338,8 @@ def fit(
         x_try, cost_try = res.x, float(res.fun)
     x_best = x_try if cost_try <= float(np.sum(r0**2)) else x0
     best = with_x(x_best)
-    cells = evaluate(best, rows, workers, jerk, scheduler)
+    phases = fit_phases(best, rows, workers, jerk, scheduler) if fit_phase else None
+    cells = evaluate(best, rows, workers, jerk, scheduler, phases)
     return FitResult(
         best,
         {f.name: float(math.exp(v)) for f, v in zip(free, x_best, strict=True)},
@@ -343,16 +365,26 @@ def format_report(cells: Sequence[CellReport], rows: Sequence[MeasuredRow]) -> s
     lines = [
         f"  {'table':5} {'sync':6} {'run':11} {'dw rpm':>6} {'F N':>5} {'overrides':34} "
         f"{'metric':14} {'measured':>9} {'model':>9} {'error':>8} fit"
+        + (f" {'phase':>7}" if any(c.phase for c in cells) else "")
     ]
     for c in cells:
         r = c.row
         ov = ";".join(f"{k.split('.')[-1]}={v:g}" for k, v in r.overrides)
         model = f"{c.model:9.4f}" if math.isfinite(c.model) else "   failed"
         err = f"{100 * c.error:+7.1f}%" if math.isfinite(c.error) else "     n/a"
+        phase = ""
+        if c.phase is not None:
+            phase = f" {c.phase.fraction:7.3f} fitted" + ("" if c.phase.bracketed else ", nearest")
         lines.append(
             f"  {r.table:5} {r.synchronizer:6} {r.run:11} {r.speed_difference_rpm:6g} "
             f"{r.shift_force_n:5g} {ov:34} {r.metric:14} {r.value:9.4f} {model} {err} "
-            f"{'yes' if r.fit else 'no'}"
+            f"{'yes' if r.fit else 'no'}{phase}"
+        )
+    if any(c.phase for c in cells):
+        lines.append(
+            "  phase: the initial tooth phase (sleeve.initial_phase_fraction, 0 gap centre, 1 "
+            "tooth tip) fitted as a condition of the row from its t_s, not a parameter; "
+            "'nearest': no phase reaches the measured t_s"
         )
     skipped = [r for r in rows if not r.runnable]
     if skipped:

@@ -64,6 +64,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="no fit: only print each cell's error for --params",
     )
+    parser.add_argument(
+        "--fit-phase",
+        action="store_true",
+        help="fit each engagement row's initial tooth phase (not printed in the paper) as a "
+        "condition of the row, from its measured t_s; reported per row, never written into "
+        "--write's parameters (with a fit: refitted at every evaluation)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -94,8 +101,14 @@ def run(args: argparse.Namespace) -> int:
     from plant_sim.cluster import ClusterError
 
     if args.report_only:
+        from plant_sim.phase_fit import fit_phases
+
+        scheduler = scheduler_of(args.scheduler)
         try:
-            cells = cal.evaluate(params, rows, args.workers, jerk, scheduler_of(args.scheduler))
+            phases = (
+                fit_phases(params, rows, args.workers, jerk, scheduler) if args.fit_phase else None
+            )
+            cells = cal.evaluate(params, rows, args.workers, jerk, scheduler, phases)
         except ClusterError as exc:
             raise UserError(str(exc)) from None
         print(cal.format_report(cells, rows))
@@ -115,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
             log=print,
             jerk=jerk,
             scheduler=scheduler_of(args.scheduler),
+            fit_phase=args.fit_phase,
         )
     except (cal.DataError, ClusterError) as exc:
         raise UserError(str(exc)) from None
@@ -132,6 +146,7 @@ def run(args: argparse.Namespace) -> int:
                 "calibrated_by": "plant-sim calibrate",
                 "data": str(args.data or "plant_sim/data/paper_tables.csv"),
                 "free": [f.name for f in free],
+                "tooth_phase": "fitted per row (a condition)" if args.fit_phase else "as set",
                 "rms_relative_error": result.cost_end,
             },
             **data,
