@@ -102,6 +102,7 @@ class TcuCore:
         self.engage_kp_nm_per_rad_s = cfg.speed_sync.engage_kp_nm_per_rad_s
         self.engage_torque_max_nm = cfg.speed_sync.engage_torque_max_nm
         self.engage_deadband_rad_s = cfg.speed_sync.engage_deadband_rad_s
+        self.assist_dw_rad_s: float | None = None  # last cycle's dw while the motor helped
         self.first_contact_m = cfg.geometry.first_contact_m
         self.stall_push_force_n = cfg.tooth_butt.stall_push_force_n
         self.internal_error_count = 0
@@ -253,6 +254,9 @@ class TcuCore:
             elif phase is P.DISENGAGE or (phase is P.SAFE_NEUTRAL and not seq.neutral_confirmed):
                 force_n = self.disengage_strategy.update(0.0, position_m, velocity_m_s, dt_s)
 
+        if not assisting:
+            self.assist_dw_rad_s = None  # the rate of dw is taken only within one help
+
         # --- EM torque
         if phase in _TORQUE_PHASES:
             self.torque_command_nm = self._shaped_torque_nm(phase, torque_goal_nm, dt_s)
@@ -280,8 +284,16 @@ class TcuCore:
                 dw = speed_difference_rad_s(
                     inputs.motor_speed_rad_s, ratio, inputs.output_shaft_speed_rad_s
                 )
+                previous_rad_s = self.assist_dw_rad_s
+                self.assist_dw_rad_s = dw
+                rate_rad_s2 = 0.0 if previous_rad_s is None else (dw - previous_rad_s) / dt_s
+                # the motor speed is up to its frame's age old and the torque acts a cycle
+                # on: where dw at its present rate crosses zero within that, help would
+                # push past synchronism (teeth that took the speed difference at once)
+                horizon_s = inputs.inverter_age_s + dt_s
+                crossing = (dw + rate_rad_s2 * horizon_s) * dw <= 0.0
                 limit_nm = self.engage_torque_max_nm
-                beyond_rad_s = max(0.0, abs(dw) - self.engage_deadband_rad_s)
+                beyond_rad_s = 0.0 if crossing else max(0.0, abs(dw) - self.engage_deadband_rad_s)
                 assist_nm = -self.engage_kp_nm_per_rad_s * math.copysign(beyond_rad_s, dw)
                 self.torque_command_nm = max(-limit_nm, min(limit_nm, assist_nm))
                 mode = MotorMode.TORQUE

@@ -149,6 +149,12 @@ MUTANTS = (
         "self.late = False",
     ),
     Mutant(
+        "assist_crossing_ignored",
+        "tcu/core.py",
+        "crossing = (dw + rate_rad_s2 * horizon_s) * dw <= 0.0",
+        "crossing = False",
+    ),
+    Mutant(
         "force_echo_only_from_rest",
         "tcu/sequencer/force_echo.py",
         "reported_n * sense < self.threshold_n",

@@ -117,6 +117,29 @@ def test_in_engage_the_motor_takes_the_residual_away_once_the_sleeve_is_at_the_s
     assert all(abs(dw) > 0.5 * deadband for _, dw, _ in assisted)
 
 
+def test_the_motor_stops_helping_where_the_speed_difference_is_about_to_cross_zero() -> None:
+    # teeth that take the speed difference at once (dw from -4.8 to -2.6 rad/s in one cycle):
+    # on a motor speed up to 5 ms old the help would push on past synchronism
+    core, toy = started()
+    toy.shift_request = ShiftRequest.GEAR_2
+    for _ in range(1000):
+        out = core.step(toy.inputs(), 0.001)
+        toy.step(out, 0.001)
+        if out.phase is P.ENGAGE and out.motor_torque_request_nm != 0.0:
+            break
+    else:
+        pytest.fail("the motor never helped in ENGAGE")
+    inputs = toy.inputs()
+
+    def at(dw_rad_s: float) -> TcuInputs:
+        motor_rad_s = (inputs.output_shaft_speed_rad_s + dw_rad_s) * toy.gear2_ratio
+        return dataclasses.replace(inputs, motor_speed_rad_s=motor_rad_s, inverter_age_s=0.002)
+
+    helped = [core.step(at(dw), 0.001).motor_torque_request_nm for dw in (-5.0, -4.8)]
+    assert helped[-1] > 0.0  # towards synchronism while dw closes slowly
+    assert core.step(at(-2.6), 0.001).motor_torque_request_nm == 0.0
+
+
 def test_an_engage_assist_gain_of_zero_leaves_the_motor_off_in_engage() -> None:
     config = TcuConfig(speed_sync=SpeedSyncConfig(engage_kp_nm_per_rad_s=0.0))
     assert all(t == 0.0 for _, _, t in _engage_torques(config))
