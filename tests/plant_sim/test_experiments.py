@@ -85,8 +85,10 @@ def test_inertia_jerk_trend(params) -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known model deviation: t_s falls with EM inertia "
-    "(the wound torque spring opens the dog slots sooner); see docs/model.md",
+    reason="known model deviation: t_s falls with EM inertia at one fixed tooth phase (the "
+    "wound torque spring opens the dog slots sooner); by the time-scaling identity no lightly "
+    "damped engagement from fixed conditions can rise as Table 5 does; with the phase fitted "
+    "per row it does (test_phase_fit.py); see docs/model.md",
 )
 def test_inertia_engaging_time_trend(params) -> None:
     rows = run_sweep("inertia", params).rows
