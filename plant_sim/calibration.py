@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from plant_sim.experiments import PointSpec, map_points
+from plant_sim.experiments import PointSpec, at_phase, map_points
 from plant_sim.metrics import DEFAULT_JERK, JerkEvaluation
 from plant_sim.params import (
     ParameterError,
@@ -28,7 +28,7 @@ from plant_sim.params import (
     params_to_dict,
     with_overrides,
 )
-from plant_sim.phase_fit import ConditionKey, FittedPhase, fit_phases, with_phase
+from plant_sim.phase_fit import ConditionKey, FittedPhase, fit_phases
 
 DEFAULT_DATA_PATH = Path(__file__).parent / "data" / "paper_tables.csv"
 METRICS = ("t_s_s", "t_p_s", "jerk_max_m_s3", "jerk_engagement_max_m_s3", "work_j")
@@ -219,10 +219,10 @@ def evaluate(
         if r.condition_key() not in keys:
             keys.append(r.condition_key())
     base = params_to_dict(params)
-    specs = [
-        PointSpec(base, *(with_phase(k, phases[k].fraction) if k in phases else k), jerk=jerk)
-        for k in keys
-    ]
+    specs = []
+    for k in keys:
+        spec = PointSpec(base, *k, jerk=jerk)
+        specs.append(at_phase(spec, phases[k].fraction) if k in phases else spec)
     results = dict(zip(keys, map_points(specs, workers, scheduler=scheduler), strict=True))
     out = []
     for r in runnable:

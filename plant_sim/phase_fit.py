@@ -21,7 +21,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from plant_sim.experiments import PHASE_PARAMETER, PointSpec, map_points
+from plant_sim.experiments import PHASE_PARAMETER, PointSpec, at_phase, map_points
 from plant_sim.metrics import DEFAULT_JERK, JerkEvaluation
 from plant_sim.params import PlantParams, params_to_dict
 
@@ -52,12 +52,6 @@ def phase_rows(rows: Sequence[MeasuredRow]) -> dict[ConditionKey, float]:
     return targets
 
 
-def with_phase(key: ConditionKey, fraction: float) -> ConditionKey:
-    """The condition ``key`` (synchronizer, run, dw, force, overrides) at another phase."""
-    synchronizer, run, dw_rpm, force_n, overrides = key
-    return (synchronizer, run, dw_rpm, force_n, (*overrides, (PHASE_PARAMETER, fraction)))
-
-
 def fit_phases(
     params: PlantParams,
     rows: Sequence[MeasuredRow],
@@ -72,7 +66,7 @@ def fit_phases(
     base = params_to_dict(params)
 
     def errors(points: list[tuple[ConditionKey, float]]) -> list[float]:
-        specs = [PointSpec(base, *with_phase(key, fraction), jerk=jerk) for key, fraction in points]
+        specs = [at_phase(PointSpec(base, *key, jerk=jerk), fraction) for key, fraction in points]
         results = map_points(specs, workers, scheduler=scheduler)
         out = []
         for (key, _), result in zip(points, results, strict=True):
