@@ -78,7 +78,10 @@ def test_sigterm_stops_every_worker_and_keeps_what_finished(tmp_path: Path) -> N
 
 def test_sigterm_stops_a_parallel_experiment_and_says_what_it_kept(tmp_path: Path) -> None:
     results = tmp_path / "force.jsonl"
-    command = [PLANT_SIM, "experiment", "force", "--workers", "2", "--results", str(results)]
+    # 40 points (a few seconds on 2 cores), so the signal lands mid-sweep, not as it ends
+    forces = ",".join(str(force_n) for force_n in range(100, 300, 5))
+    command = [PLANT_SIM, "experiment", "force", "--values", forces, "--workers", "2"]
+    command += ["--results", str(results)]
     process = subprocess.Popen(
         command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
     )
