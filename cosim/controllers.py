@@ -32,6 +32,12 @@ from typing import Any
 import numpy as np
 
 from can_io.codec import Codec
+from cosim.controller_saturations import (
+    FittedSaturations,
+    calibration_for,
+    fit_saturations,
+    paper_work_ratio,
+)
 from cosim.offline import TICK_S, on_the_bus
 from plant_sim.driver import RPM, metric_config, trace_from_records
 from plant_sim.metrics import JerkEvaluation, ShiftMetrics, ShiftTrace, compute_metrics
@@ -215,6 +221,17 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def format_fitted(fitted: FittedSaturations) -> str:
+    return (
+        "  fitted, not printed in the paper (each to one W ratio against the constant force):\n"
+        f"    PI position force limit {fitted.pi_position_force_limit_n:.1f} N: W ratio "
+        f"{fitted.pi_position_work_ratio:.3f} (paper {paper_work_ratio('pi-position'):.3f})\n"
+        f"    allowable sleeve velocity of both dual loops {fitted.velocity_limit_m_s:.4f} m/s: "
+        f"W ratio {fitted.dual_pi_work_ratio:.3f} (paper {paper_work_ratio('dual-pi'):.3f})\n"
+        "    every t_s, every jerk and the fuzzy loop's W are predictions"
+    )
+
+
 def write_outputs(
     runs: list[ControllerRun], rows: list[dict[str, Any]], out_dir: Path
 ) -> list[Path]:
@@ -303,8 +320,25 @@ def run_experiment(args: argparse.Namespace, params: PlantParams, jerk: JerkEval
     except TcuConfigError as exc:
         raise UserError(str(exc)) from None
     params = with_overrides(params, {"spring.spring_stiffness_nm_rad": SPRING_STIFFNESS_NM_RAD})
+    fitted = None
+    if args.fit_saturations:
+        try:
+            fitted = fit_saturations(
+                lambda name, cal: (
+                    run_controller_engagement(name, params, cal, jerk=jerk).metrics.work_j
+                ),
+                calibration,
+            )
+        except ValueError as exc:
+            raise UserError(f"--fit-saturations: {exc}") from None
     runs = [
-        run_controller_engagement(name, params, calibration, jerk=jerk) for name in PAPER_TABLE_10
+        run_controller_engagement(
+            name,
+            params,
+            calibration if fitted is None else calibration_for(name, calibration, fitted),
+            jerk=jerk,
+        )
+        for name in PAPER_TABLE_10
     ]
     rows = table_rows(runs)
     if args.json:
@@ -315,9 +349,14 @@ def run_experiment(args: argparse.Namespace, params: PlantParams, jerk: JerkEval
             }
             for r in rows
         ]
-        print(json.dumps({"rows": clean, "orderings": orderings(rows)}, indent=2))
+        document: dict[str, Any] = {"rows": clean, "orderings": orderings(rows)}
+        if fitted is not None:
+            document["fitted_saturations"] = fitted.as_dict()
+        print(json.dumps(document, indent=2))
     else:
         print(format_table(rows))
+        if fitted is not None:
+            print(format_fitted(fitted))
     if args.out is not None:
         try:
             written = write_outputs(runs, rows, args.out)

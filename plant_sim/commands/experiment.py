@@ -80,6 +80,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(default: tcu/data/tcu_default.toml, Table 9)",
     )
     parser.add_argument(
+        "--fit-saturations",
+        action="store_true",
+        help="controllers only: fit the two limits Table 9 does not print (the PI position "
+        "loop's force limit, the dual loops' allowable sleeve velocity) to the paper's W "
+        "ratios, report them, and run the table with them",
+    )
+    parser.add_argument(
         "--phase-band",
         type=int,
         default=None,
@@ -108,6 +115,8 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"{', '.join(given)} does not apply to the controllers experiment")
     elif args.tcu_config is not None:
         raise UserError("--tcu-config applies only to the controllers experiment")
+    elif args.fit_saturations:
+        raise UserError("--fit-saturations applies only to the controllers experiment")
     from plant_sim.cluster import ClusterError
     from plant_sim.experiments import (
         SWEEPS,

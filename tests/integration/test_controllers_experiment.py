@@ -95,3 +95,78 @@ def test_a_scheduler_from_the_environment_does_not_block_the_experiment(
     monkeypatch.setenv("PLANT_SIM_SCHEDULER", "tcp://127.0.0.1:9")
     assert plant_sim_main(["experiment", "controllers", "--json"]) == 0
     capsys.readouterr()
+
+
+@pytest.fixture(scope="module")
+def fitted_document() -> dict:
+    import contextlib
+    import io
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert plant_sim_main(["experiment", "controllers", "--fit-saturations", "--json"]) == 0
+    return json.loads(out.getvalue())
+
+
+def test_fitted_saturations_meet_the_papers_work_ratios_below_the_actuator_limit(
+    fitted_document,
+) -> None:
+    fitted = fitted_document["fitted_saturations"]
+    assert fitted["pi_position_work_ratio"] == pytest.approx(1.5774 / 3.1340, rel=0.01)
+    assert fitted["dual_pi_work_ratio"] == pytest.approx(0.9282 / 3.1340, rel=0.01)
+    assert 20.0 < fitted["pi_position_force_limit_n"] < TcuConfig().limits.shift_force_max_n
+    assert 0.02 < fitted["velocity_limit_m_s"] < TcuConfig().strategy.dual_pi.velocity_limit_m_s
+
+
+def test_with_the_fitted_saturations_jerk_and_work_fall_from_constant_to_the_dual_loops(
+    fitted_document,
+) -> None:
+    rows = {r["strategy"]: r for r in fitted_document["rows"]}
+    for metric in ("jerk_max_m_s3", "work_j"):
+        assert rows["constant"][metric] > rows["pi-position"][metric] > rows["dual-pi"][metric], (
+            metric
+        )
+        # the fuzzy loop ties with the dual loop: both ride the same velocity limit until the
+        # dogs have entered, where their outer gains would first differ
+        assert rows["fuzzy-dual-pi"][metric] == pytest.approx(rows["dual-pi"][metric], rel=0.01)
+
+
+@pytest.mark.parametrize("phase", [0.0, 0.5, 1.0])
+def test_the_fitted_jerk_order_holds_at_other_tooth_phases(fitted_document, phase) -> None:
+    from cosim.controller_saturations import FittedSaturations, calibration_for
+    from plant_sim.params import with_overrides
+
+    fitted = FittedSaturations(**fitted_document["fitted_saturations"])
+    params = with_overrides(
+        load_params(),
+        {
+            "spring.spring_stiffness_nm_rad": ctl.SPRING_STIFFNESS_NM_RAD,
+            "sleeve.initial_phase_fraction": phase,
+        },
+    )
+    jerk = {
+        name: ctl.run_controller_engagement(
+            name, params, calibration_for(name, TcuConfig(), fitted)
+        ).metrics.jerk_max_m_s3
+        for name in ("constant", "pi-position", "dual-pi")
+    }
+    assert jerk["constant"] > jerk["pi-position"] > jerk["dual-pi"], jerk
+
+
+def test_the_fit_finds_the_limit_where_a_rising_ratio_meets_its_goal() -> None:
+    from cosim.controller_saturations import bisect_limit
+
+    # NaN below 0.05 (the sleeve would not engage), then rising
+    def ratio(limit: float) -> float:
+        return float("nan") if limit < 0.05 else limit / 2.0
+
+    limit, reached = bisect_limit(ratio, 0.1, 0.02, 2.0)
+    assert limit == pytest.approx(0.2, rel=1e-3)
+    assert reached == pytest.approx(0.1, rel=1e-3)
+
+
+def test_fit_saturations_is_refused_by_the_sweeps(capsys) -> None:
+    assert plant_sim_main(["experiment", "force", "--fit-saturations"]) == 2
+    assert "--fit-saturations applies only to the controllers experiment" in (
+        capsys.readouterr().err
+    )
