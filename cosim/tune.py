@@ -775,7 +775,7 @@ def run(args: argparse.Namespace) -> int:
             f"{args.nominal_share:g}, {len(result.history)} generations, "
             f"population {args.population})\n"
             f"objective {result.objective['objective']:.4f} "
-            f"(start {result.start_objective['objective']:.4f}); see docs/model.md"
+            f"(start {result.start_objective['objective']:.4f}); see docs/model-results.md"
         )
         try:
             write_calibration(result.calibration, args.write, header)

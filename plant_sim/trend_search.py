@@ -3,7 +3,7 @@
 The paper states nine directions for Tables 3-6 (EM inertia up: t_s and jerk up; shift force
 up: t_s down, jerk up; spring stiffness up: t_s up, jerk down; speed difference up: t_s down,
 jerk up, and both up again when it is too large). With the shipped parameters eight hold and
-t_s falls with EM inertia (docs/model.md, "Known deviations"). This module samples the
+t_s falls with EM inertia (docs/model-results.md, "Known deviations"). This module samples the
 parameters that decide the mechanism (dog-slot offset, preload, spring damping, limiter
 margin, chamfer angles, sleeve mass and damping, ring inertia, the sign of the speed
 difference relative to the offset) by Latin hypercube and records, for every variant, which

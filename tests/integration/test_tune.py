@@ -213,10 +213,10 @@ SHIPPED_TUNED = (
 )
 
 
-def test_the_shipped_tuned_profile_does_what_docs_model_md_reports() -> None:
-    """The tuned profile of docs/model.md, rerun: at the nominal point no slower than constant
-    force (t_s and from the command) with 0.87 x the fuzzy dual-loop PI's jerk, short of the
-    0.85 target; over the 200 validation conditions of `plant-sim tune --seed 1` every
+def test_the_shipped_tuned_profile_does_what_the_model_results_page_reports() -> None:
+    """The tuned profile of docs/model-results.md, rerun: at the nominal point no slower than
+    constant force (t_s and from the command) with 0.87 x the fuzzy dual-loop PI's jerk, short
+    of the 0.85 target; over the 200 validation conditions of `plant-sim tune --seed 1` every
     engagement completes, the 95th percentile of max |jerk| is below the fuzzy controller's,
     and the slowest engagement takes longer than the TCU's engage budget (the caveat the docs
     report)."""
@@ -238,7 +238,7 @@ def test_the_shipped_tuned_profile_does_what_docs_model_md_reports() -> None:
     assert p95["tuned"] == pytest.approx(19.97, abs=0.05)
     assert p95["fuzzy"] == pytest.approx(22.84, abs=0.05)
     slowest = report["validation_slowest_engagement_s"]
-    # beyond the 0.3 s engage budget of the day (docs/model.md), inside today's
+    # beyond the 0.3 s engage budget of the day (docs/model-results.md), inside today's
     assert slowest["tuned"] > 0.3 > slowest["fuzzy"]
     assert slowest["tuned"] < base.sequencer.engage_budget_s
 

@@ -16,7 +16,7 @@ def test_shipped_parameters_hold_eight_directions_and_invert_the_inertia_one() -
     record = ts.evaluate({})
     assert record["holding"] == 8, record["directions"]
     assert [d for d, ok in record["directions"].items() if not ok] == ["inertia_t_s_up"]
-    assert record["inertia_t_s_rise"] < 0.0  # the known deviation, docs/model.md
+    assert record["inertia_t_s_rise"] < 0.0  # the known deviation, docs/model-results.md
 
 
 def test_directions_read_the_sweeps() -> None:
