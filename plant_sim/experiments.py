@@ -153,9 +153,9 @@ SWEEPS: dict[str, Sweep] = {
         (0.0, 1.0),
         overrides=(("powertrain.em_inertia_kg_m2", 0.12),),
         paper_trend="spring-based: shorter t_s and t_p, lower jerk (8.5561 -> 6.2900)",
-        note="engage jerk: leaving neutral to engaged + 0.1 s (the synchronizer's "
-        "shock, compared with the paper's figures); max|jerk| covers the whole "
-        "shift incl. torque ramps and the spring release on disengagement",
+        note="max|jerk| covers the whole shift, torque ramps and the spring release "
+        "on disengagement included (the paper's figures, Fig. 11); engage jerk: from "
+        "leaving neutral to engaged + 0.1 s (the synchronizer's own shock)",
         synchronizers=("cone", "spring"),
         run="whole_shift",
     ),

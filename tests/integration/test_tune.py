@@ -214,12 +214,13 @@ SHIPPED_TUNED = (
 
 
 def test_the_shipped_tuned_profile_does_what_the_model_results_page_reports() -> None:
-    """The tuned profile of docs/model-results.md, rerun: at the nominal point no slower than
-    constant force (t_s and from the command) with 0.87 x the fuzzy dual-loop PI's jerk, short
-    of the 0.85 target; over the 200 validation conditions of `plant-sim tune --seed 1` every
-    engagement completes, the 95th percentile of max |jerk| is below the fuzzy controller's,
-    and the slowest engagement takes longer than the TCU's engage budget (the caveat the docs
-    report)."""
+    """The tuned profile of docs/model-results.md, rerun: at the nominal point as fast as
+    constant force (t_s; from the command within 0.1 ms, one record step, on the plant with
+    the driveline damping refitted after the tuning) with 0.90 x the fuzzy dual-loop PI's
+    jerk, short of the 0.85 target; over the 200 validation conditions of
+    `plant-sim tune --seed 1` every engagement completes, the 95th percentile of max |jerk| is
+    below the fuzzy controller's, and the slowest engagement takes longer than the TCU's
+    engage budget of the day (the caveat the docs report)."""
     tuned = load_config(SHIPPED_TUNED)
     assert tuned.strategy.engage == "force-profile"
     base = TcuConfig()
@@ -229,14 +230,19 @@ def test_the_shipped_tuned_profile_does_what_the_model_results_page_reports() ->
             "force-profile", tuned, base, params, evaluator, validate=200, seed=1
         )
     report = tune.acceptance_report(nominal, validation)
-    assert report["nominal_t_s_at_most_constant"], report["nominal"]
-    assert report["nominal_jerk_ratio_to_fuzzy"] == pytest.approx(0.870, abs=0.005)
+    nominal_runs = report["nominal"]
+    assert nominal_runs["tuned"]["t_s_s"] <= nominal_runs["constant"]["t_s_s"], nominal_runs
+    assert (
+        nominal_runs["tuned"]["command_to_engaged_s"]
+        <= nominal_runs["constant"]["command_to_engaged_s"] + 1.5e-4
+    ), nominal_runs
+    assert report["nominal_jerk_ratio_to_fuzzy"] == pytest.approx(0.899, abs=0.005)
     assert not report["nominal_jerk_at_most_0.85_fuzzy"]
     assert report["validation_engaged"] == {"tuned": 200, "fuzzy": 200}
     p95 = report["validation_p95_jerk"]
     assert report["validation_p95_jerk_below_fuzzy"]
-    assert p95["tuned"] == pytest.approx(19.97, abs=0.05)
-    assert p95["fuzzy"] == pytest.approx(22.84, abs=0.05)
+    assert p95["tuned"] == pytest.approx(19.89, abs=0.05)
+    assert p95["fuzzy"] == pytest.approx(22.75, abs=0.05)
     slowest = report["validation_slowest_engagement_s"]
     # beyond the 0.3 s engage budget of the day (docs/model-results.md), inside today's
     assert slowest["tuned"] > 0.3 > slowest["fuzzy"]

@@ -101,6 +101,8 @@ def test_spring_beats_traditional(params) -> None:
     assert spring["t_s_s"] < cone["t_s_s"]
     assert spring["t_p_s"] < cone["t_p_s"]
     assert spring["jerk_engagement_max_m_s3"] < cone["jerk_engagement_max_m_s3"]
+    # and over the whole shift, Table 2's figure (Fig. 11)
+    assert spring["jerk_max_m_s3"] < cone["jerk_max_m_s3"]
 
 
 def test_measured_data_parses_and_bad_rows_name_the_line(tmp_path: Path) -> None:
