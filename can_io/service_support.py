@@ -28,6 +28,8 @@ def read_toml(path: str | Path, error: type[Exception]) -> dict[str, Any]:
         raise error(f"cannot read config file {path}: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise error(f"config file {path}: TOML syntax error: {exc}") from None
+    except UnicodeDecodeError:
+        raise error(f"config file {path}: not a TOML file (not UTF-8 text)") from None
 
 
 def override_buses(

@@ -270,7 +270,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--config", type=Path, help="TCU calibration TOML (default: tcu/data/tcu_default.toml)"
     )
     parser.add_argument(
-        "--plant-params", type=Path, help="plant parameter TOML (default: the shipped set)"
+        "--plant-params",
+        type=Path,
+        help="plant parameter TOML: the keys it sets, over the shipped set (default: the "
+        "shipped set)",
     )
     parser.add_argument(
         "--plant-scale",

@@ -80,7 +80,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--config", type=Path, help="TCU calibration TOML (default: shipped)")
     parser.add_argument(
-        "--plant-params", type=Path, help="plant parameter TOML (default: the shipped set)"
+        "--plant-params",
+        type=Path,
+        help="plant parameter TOML: the keys it sets, over the shipped set (default: the "
+        "shipped set)",
     )
     parser.add_argument(
         "--workers",

@@ -621,7 +621,12 @@ def write_calibration(calibration: TcuConfig, path: Path, header: str) -> None:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("strategy", choices=STRATEGY_NAMES, help="the strategy to tune")
-    parser.add_argument("--params", type=Path, help="plant parameter TOML (default: shipped)")
+    parser.add_argument(
+        "--params",
+        type=Path,
+        help="plant parameter TOML: the keys it sets, over the shipped set (default: the "
+        "shipped set)",
+    )
     parser.add_argument(
         "--tcu-config", type=Path, help="TCU calibration to start from (default: Table 9 gains)"
     )

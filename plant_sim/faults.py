@@ -270,4 +270,6 @@ def load_fault_scenario(path: str | Path) -> FaultScenario:
         raise PlantFaultError(f"{path}: cannot read ({exc.strerror})") from None
     except tomllib.TOMLDecodeError as exc:
         raise PlantFaultError(f"{path}: not valid TOML ({exc})") from None
+    except UnicodeDecodeError:
+        raise PlantFaultError(f"{path}: not a TOML file (not UTF-8 text)") from None
     return fault_scenario_from_mapping(document)

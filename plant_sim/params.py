@@ -375,8 +375,16 @@ def with_overrides(params: PlantParams, overrides: dict[str, Any]) -> PlantParam
     return _build(nested, params)
 
 
+BASES = ("shipped", "none")
+
+
 def load_params(path: str | Path | None = None) -> PlantParams:
-    """Load a TOML parameter file (default: the shipped calibrated set)."""
+    """Load a TOML parameter file (default: the shipped calibrated set).
+
+    A file sets only the keys it names: the others keep the shipped set's values, unless the
+    file says ``base = "none"`` at its top, when they keep the documented starting values
+    (the dataclass defaults, which the shipped set itself is built on).
+    """
     path = Path(path) if path is not None else DEFAULT_PARAMS_PATH
     try:
         with open(path, "rb") as fh:
@@ -387,8 +395,18 @@ def load_params(path: str | Path | None = None) -> PlantParams:
         raise ParameterError(f"cannot read parameter file {path}: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(f"{path}: invalid TOML: {exc}") from None
+    except UnicodeDecodeError:
+        raise ParameterError(f"{path}: not a TOML file (not UTF-8 text)") from None
     data.pop("meta", None)  # free-form provenance notes written by the calibration
-    return params_from_dict(data)
+    base_name = data.pop("base", "shipped")
+    if base_name not in BASES:
+        raise ParameterError(f'{path}: base must be "shipped" or "none", not {base_name!r}')
+    is_shipped_set = path.resolve() == DEFAULT_PARAMS_PATH.resolve()
+    base = None if base_name == "none" or is_shipped_set else load_params()
+    try:
+        return params_from_dict(data, base)
+    except ParameterError as exc:
+        raise ParameterError(f"{path}: {exc}") from None
 
 
 def params_to_dict(params: PlantParams) -> dict[str, dict[str, Any]]:

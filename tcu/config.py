@@ -593,6 +593,8 @@ def load_config(path: str | Path | None = None) -> TcuConfig:
         raise TcuConfigError(f"cannot read config file {path}: {error.strerror}") from None
     except tomllib.TOMLDecodeError as error:
         raise TcuConfigError(f"{path}: invalid TOML: {error}") from None
+    except UnicodeDecodeError:
+        raise TcuConfigError(f"{path}: not a TOML file (not UTF-8 text)") from None
     return config_from_mapping(document)
 
 

@@ -24,7 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--params",
         type=Path,
         default=None,
-        help="starting parameter TOML (default: the shipped set)",
+        help="starting parameter TOML: the keys it sets, over the shipped set (default: the "
+        'shipped set; base = "none" in the file starts from the documented defaults)',
     )
     parser.add_argument(
         "--free",

@@ -30,7 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--params",
         type=Path,
         default=None,
-        help="parameter TOML (default: the shipped calibrated set)",
+        help="parameter TOML: the keys it sets, over the shipped calibrated set (default: "
+        "the shipped set)",
     )
     parser.add_argument(
         "--values",

@@ -72,3 +72,52 @@ def test_out_of_range_sweep_value_gives_one_line_error(capsys) -> None:
     assert main(["experiment", "inertia", "--values", "nan"]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "em_inertia_kg_m2" in err
+
+
+def test_a_partial_file_keeps_the_shipped_values_of_every_key_it_leaves_out(
+    tmp_path: Path,
+) -> None:
+    shipped = load_params()
+    same = tmp_path / "same.toml"
+    same.write_text(f"[vehicle]\nmass_kg = {shipped.vehicle.mass_kg}\n")
+    assert load_params(same) == shipped
+    heavier = tmp_path / "heavier.toml"
+    heavier.write_text("[vehicle]\nmass_kg = 1800.0\n")
+    loaded = load_params(heavier)
+    assert loaded.vehicle.mass_kg == 1800.0
+    assert loaded.powertrain == shipped.powertrain
+    assert loaded.sleeve == shipped.sleeve
+
+
+def test_base_none_starts_from_the_documented_defaults(tmp_path: Path) -> None:
+    path = tmp_path / "from_defaults.toml"
+    path.write_text('base = "none"\n[vehicle]\nmass_kg = 1800.0\n')
+    loaded = load_params(path)
+    assert loaded.vehicle.mass_kg == 1800.0
+    assert loaded.powertrain == PlantParams().powertrain
+    assert loaded.powertrain != load_params().powertrain  # the shipped set is calibrated
+
+
+@pytest.mark.parametrize(
+    ("content", "needle"),
+    [
+        (b'base = "calibrated"\n', 'base must be "shipped" or "none"'),
+        (b"\xff\xfe\x00binary", "not a TOML file"),
+    ],
+)
+def test_a_bad_base_or_a_binary_file_is_a_one_line_error(
+    tmp_path: Path, content: bytes, needle: str
+) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_bytes(content)
+    with pytest.raises(ParameterError, match=needle) as raised:
+        load_params(path)
+    assert "\n" not in str(raised.value)
+    assert str(path) in str(raised.value)
+
+
+def test_the_shipped_variant_is_a_complete_file_whatever_its_base(tmp_path: Path) -> None:
+    variant = DEFAULT_PARAMS_PATH.with_name("variant_aligned_preloaded.toml")
+    as_none = tmp_path / "variant_none.toml"
+    as_none.write_text('base = "none"\n' + variant.read_text(encoding="utf-8"))
+    assert load_params(variant) == load_params(as_none)
