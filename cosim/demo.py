@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -55,7 +56,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--config", type=Path, help="TCU calibration TOML (default: tcu/data/tcu_default.toml)"
     )
     parser.add_argument(
-        "--plant-params", type=Path, help="plant parameter TOML (default: the shipped set)"
+        "--plant-params",
+        type=Path,
+        help="plant parameter TOML: the keys it sets, over the shipped set (default: the "
+        "shipped set)",
     )
     parser.add_argument(
         "--time-mode",
@@ -159,6 +163,11 @@ def _scenario(args: argparse.Namespace) -> CosimScenario:
         step_to_nm = driver_torque_nm if args.tip_in else 0.0
         torque_steps = (TorqueStep(TIP_AT_S, step_to_nm),)
         driver_torque_nm = 0.0 if args.tip_in else driver_torque_nm
+    elif shifts and duration_s <= shifts[0].at_s:
+        raise UserError(
+            f"--duration {duration_s:g} s ends before the shift is requested at "
+            f"{shifts[0].at_s:g} s (the default {base.duration_s:g} s lets it complete)"
+        )
     return CosimScenario(
         synchronizer=base.synchronizer,
         strategy=base.strategy,
@@ -331,5 +340,20 @@ def run(args: argparse.Namespace) -> int:
             print(f"candump log: {args.log}")
         if args.plot is not None:
             print(f"plot: {args.plot}")
-    shifted = all(shift["engaged"] for shift in document["shifts"])
-    return 0 if shifted and document["shifts"] else 1
+    return _exit_status(scenario, document)
+
+
+def _exit_status(scenario: CosimScenario, document: dict[str, Any]) -> int:
+    """0 when every requested shift engaged (a tip-in or tip-out requests none); otherwise
+    1, with a line on stderr saying which shift did not."""
+    missed = [shift for shift in document["shifts"] if not shift["engaged"]]
+    if not missed:
+        return 0
+    first = missed[0]
+    print(
+        f"tcu demo: {len(missed)} of {len(scenario.shifts)} requested shifts did not engage "
+        f"(first: to gear {first['target_gear']}, requested at "
+        f"{first['requested_at_s']:.3f} s)",
+        file=sys.stderr,
+    )
+    return 1

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -87,6 +89,8 @@ def run(args: argparse.Namespace) -> int:
         f"act={buses.act.interface}:{buses.act.channel} "
         f"pt={buses.pt.interface}:{buses.pt.channel}, "
         f"{config.time_mode}",
+        # with --json, stdout holds the JSON document alone
+        file=sys.stderr if args.json else sys.stdout,
         flush=True,
     )
     try:
@@ -100,13 +104,16 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         rows = [
             {
-                "requested_at_s": r.requested_at_s,
-                "target_gear": r.target_gear,
-                **r.metrics.as_dict(),
+                key: None if isinstance(value, float) and not math.isfinite(value) else value
+                for key, value in {
+                    "requested_at_s": r.requested_at_s,
+                    "target_gear": r.target_gear,
+                    **r.metrics.as_dict(),
+                }.items()
             }
             for r in results
-        ]
-        print(json.dumps({"shifts": rows}, indent=2))
+        ]  # strict JSON: a figure that does not exist (not engaged) is null, not NaN
+        print(json.dumps({"shifts": rows}, indent=2, allow_nan=False))
     else:
         for r in results:
             m = r.metrics

@@ -85,3 +85,24 @@ def test_a_tip_in_steps_the_drivers_torque_in_gear_without_a_shift() -> None:
 def test_tip_in_and_tip_out_exclude_each_other() -> None:
     with pytest.raises(SystemExit):
         parsed("--tip-in", "--tip-out")
+
+
+def test_a_run_that_ends_before_the_shift_is_requested_is_refused() -> None:
+    with pytest.raises(UserError, match=r"ends before the shift is requested at 0\.1 s"):
+        demo._scenario(parsed("--duration", "0.05"))
+
+
+def test_a_tip_in_requests_no_shift_and_exits_0(capsys: pytest.CaptureFixture[str]) -> None:
+    assert demo.run(parsed("--tip-in", "--json")) == 0
+    assert json.loads(capsys.readouterr().out)["shifts"] == []
+
+
+def test_a_shift_that_did_not_engage_exits_1_and_says_which(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    # 0.3 s: requested at 0.1 s, still in torque reduction when the run ends
+    assert demo.run(parsed("--duration", "0.3", "--json")) == 1
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["shifts"][0]["engaged"] is False
+    assert "1 of 1 requested shifts did not engage" in captured.err
+    assert "to gear 2, requested at 0.100 s" in captured.err
