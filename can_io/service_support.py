@@ -91,3 +91,16 @@ def stamped(frame: can.Message, time_s: float) -> can.Message:
         dlc=frame.dlc,
         data=frame.data,
     )
+
+
+def in_process_bus_note(buses: BusesConfig) -> str | None:
+    """A line for the log when a bus is python-can's ``virtual`` one: it reaches only the
+    process that opened it, so a service started on it in another terminal never meets this
+    one."""
+    if "virtual" not in (buses.act.interface, buses.pt.interface):
+        return None
+    return (
+        "note: the virtual bus reaches only this process; for a peer in another process use "
+        "--interface socketcan --channel vcan0, or udp_multicast where the kernel has no CAN "
+        '(README, "Two processes")'
+    )

@@ -12,6 +12,7 @@ from pathlib import Path
 from can_io.bus import BusOpenError
 from can_io.codec import ContractError
 from can_io.lockstep import LockstepError
+from can_io.service_support import in_process_bus_note
 from plant_sim.cli import UserError
 from plant_sim.nodes import PLAYABLE_NODES
 from plant_sim.params import ParameterError
@@ -93,6 +94,9 @@ def run(args: argparse.Namespace) -> int:
         file=sys.stderr if args.json else sys.stdout,
         flush=True,
     )
+    note = in_process_bus_note(buses)
+    if note is not None:
+        print(note, file=sys.stderr, flush=True)
     try:
         service.run()
     except LockstepError as exc:

@@ -9,6 +9,7 @@ from pathlib import Path
 from can_io.bus import BusOpenError
 from can_io.codec import ContractError
 from can_io.lockstep import LockstepError
+from can_io.service_support import in_process_bus_note
 from tcu.cli import UserError
 from tcu.commands.common import add_bus_options
 from tcu.config import TcuConfigError
@@ -88,6 +89,9 @@ def run(args: argparse.Namespace) -> int:
         f"{config.calibration.strategy.engage}",
         flush=True,
     )
+    note = in_process_bus_note(buses)
+    if note is not None:
+        print(note, file=sys.stderr, flush=True)
     try:
         service.run()
     except LockstepError as exc:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import can
 
@@ -12,8 +14,14 @@ from can_io.codec import Codec, ContractError
 from tcu.cli import UserError
 from tcu.commands.common import add_bus_options
 from tcu.service import ServiceConfigError, load_service_config, with_bus_overrides
+from tcu.types import FaultCode, ShiftPhase
 
 NAME = "shift"
+# after the first report of the gear: how long IN_GEAR must hold without a fault code for the
+# shift to count as done (a fault found just after engagement shows within a few frames)
+SETTLE_S = 0.2
+# a clipped command is reported, not latched: it does not undo a shift
+HARMLESS_CODES = (FaultCode.NONE, FaultCode.GUARD_LIMITED)
 HELP = (
     "request gear 1 or 2 from a running TCU by sending one TESTER_ShiftRequest frame "
     "(same as: cansend vcan0 300#02)"
@@ -28,7 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=0.0,
         metavar="S",
-        help="wait up to S seconds for TCU_Status to report the gear engaged (exit 1 if not)",
+        help="wait up to S seconds for TCU_Status to report the gear engaged, then "
+        f"{SETTLE_S:g} s more for IN_GEAR to hold without a fault code (exit 1 if not)",
     )
 
 
@@ -37,6 +46,12 @@ def run(args: argparse.Namespace) -> int:
         config = with_bus_overrides(
             load_service_config(args.config), args.interface, args.channel, args.bitrate
         )
+        if config.buses.pt.interface == "virtual":
+            raise UserError(
+                "the virtual bus reaches only this process, so no TCU can hear the request: "
+                "give the bus the TCU runs on, e.g. --interface socketcan --channel vcan0 "
+                '(README, "Two processes")'
+            )
         codec = Codec()
         bus = open_bus(config.buses.pt)
     except (ServiceConfigError, BusOpenError, ContractError) as exc:
@@ -50,20 +65,65 @@ def run(args: argparse.Namespace) -> int:
         print(f"sent TESTER_ShiftRequest gear {args.gear} on {config.buses.pt.channel}")
         if args.wait <= 0:
             return 0
-        status_id = codec.message("TCU_Status").frame_id
-        deadline = time.monotonic() + args.wait
-        while time.monotonic() < deadline:
-            received = bus.recv(timeout=0.05)
-            if received is None or received.arbitration_id != status_id:
-                continue
-            decoded = codec.decode(received)
-            if decoded is None:
-                continue
-            values = decoded[1]
-            if int(values["CurrentGear"]) == args.gear and int(values["ShiftPhase"]) == 1:
-                print(f"TCU reports gear {args.gear} engaged")
-                return 0
-        print(f"TCU did not report gear {args.gear} engaged within {args.wait:g} s")
-        return 1
+        verdict = wait_for_gear(bus, codec, args.gear, args.wait)
+        print(verdict.message)
+        return 0 if verdict.done else 1
     finally:
         bus.shutdown()
+
+
+@dataclass(frozen=True)
+class Verdict:
+    done: bool
+    message: str
+
+
+def wait_for_gear(
+    bus: can.BusABC,
+    codec: Codec,
+    gear: int,
+    wait_s: float,
+    settle_s: float = SETTLE_S,
+    clock: Callable[[], float] = time.monotonic,
+) -> Verdict:
+    """Read TCU_Status until ``gear`` is reported IN_GEAR (within ``wait_s``) and stays so,
+    without a fault code, for ``settle_s``."""
+    status_id = codec.message("TCU_Status").frame_id
+    deadline = clock() + wait_s
+    engaged_at: float | None = None
+    while True:
+        now = clock()
+        if engaged_at is not None and now >= engaged_at + settle_s:
+            return Verdict(True, f"TCU reports gear {gear} engaged, held {settle_s:g} s")
+        if engaged_at is None and now >= deadline:
+            return Verdict(False, f"TCU did not report gear {gear} engaged within {wait_s:g} s")
+        received = bus.recv(timeout=0.05)
+        if received is None or received.arbitration_id != status_id:
+            continue
+        decoded = codec.decode(received)
+        if decoded is None:
+            continue
+        values = decoded[1]
+        in_gear = (
+            int(values["CurrentGear"]) == gear and int(values["ShiftPhase"]) == ShiftPhase.IN_GEAR
+        )
+        fault = int(values["FaultCode"])
+        if engaged_at is None:
+            if in_gear and fault in HARMLESS_CODES:
+                engaged_at = clock()
+            continue
+        if not in_gear or fault not in HARMLESS_CODES:
+            after_ms = (clock() - engaged_at) * 1e3
+            phase = _name(ShiftPhase, int(values["ShiftPhase"]))
+            return Verdict(
+                False,
+                f"TCU reported gear {gear} engaged, then {phase} with fault code "
+                f"{_name(FaultCode, fault)} {after_ms:.0f} ms later",
+            )
+
+
+def _name(enum: type[ShiftPhase] | type[FaultCode], value: int) -> str:
+    try:
+        return enum(value).name
+    except ValueError:
+        return str(value)
