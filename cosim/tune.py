@@ -721,7 +721,7 @@ def run(args: argparse.Namespace) -> int:
         bar = tqdm(desc=f"tune {args.strategy}", unit="shift", file=sys.stderr)
     try:
         with Evaluator(
-            workers, scheduler_of(args.scheduler), store, bar.update if bar else None
+            workers, scheduler_of(args.scheduler), store, bar.update if bar is not None else None
         ) as ev:
             nominal_part = (
                 f" and the nominal point ({args.nominal_share:.0%} of the objective)"
@@ -756,7 +756,7 @@ def run(args: argparse.Namespace) -> int:
     except (ClusterError, OSError) as exc:
         raise UserError(str(exc)) from None
     finally:
-        if bar:
+        if bar is not None:
             bar.close()
     report: dict[str, Any] = {
         "strategy": args.strategy,

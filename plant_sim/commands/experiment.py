@@ -188,7 +188,7 @@ def run(args: argparse.Namespace) -> int:
             args.workers,
             jerk,
             keep_traces=args.out is not None,
-            progress=bar.update if bar else None,
+            progress=bar.update if bar is not None else None,
             store=store,
             scheduler=scheduler_of(args.scheduler),
             phase_band=args.phase_band,
@@ -196,7 +196,7 @@ def run(args: argparse.Namespace) -> int:
     except (ParameterError, ValueError, ClusterError, OSError) as exc:
         raise UserError(str(exc)) from None
     except KeyboardInterrupt:
-        if bar:
+        if bar is not None:
             bar.close()
             bar = None
         if store is not None:
@@ -206,7 +206,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"plant-sim experiment: interrupted: {note}", file=sys.stderr)
         raise
     finally:
-        if bar:
+        if bar is not None:
             bar.close()
     elapsed = time.perf_counter() - t0
     if args.json:
