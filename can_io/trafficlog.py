@@ -16,6 +16,34 @@ from can_io.bus import BusOpenError
 SUPPORTED_SUFFIXES = (".log", ".asc", ".blf")
 
 
+def check_writable(path: Path, what: str) -> None:
+    """Fail now, in one line, if ``path`` cannot be written: a long run must not find out at
+    its end. Leaves no file behind that was not there."""
+    existed = path.exists()
+    if path.is_dir():
+        raise BusOpenError(f"{what} {path} is a directory")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "ab"):
+            pass
+    except OSError as exc:
+        raise BusOpenError(f"cannot write {what} {path}: {exc.strerror or exc}") from None
+    if not existed:
+        path.unlink(missing_ok=True)
+
+
+def check_log_path(path: str | Path) -> None:
+    """The checks :class:`TrafficLog` makes on opening, without writing the file."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in SUPPORTED_SUFFIXES:
+        raise BusOpenError(
+            f"log file {path}: unsupported suffix {suffix or '(none)'!r} "
+            f"(use {', '.join(SUPPORTED_SUFFIXES)})"
+        )
+    check_writable(path, "log file")
+
+
 class TrafficLog:
     """Writes frames to a log file chosen by suffix: ``.log`` (candump -L), ``.asc``, ``.blf``.
 
@@ -27,10 +55,7 @@ class TrafficLog:
         self.path = Path(path)
         suffix = self.path.suffix.lower()
         if suffix not in SUPPORTED_SUFFIXES:
-            raise BusOpenError(
-                f"log file {self.path}: unsupported suffix {suffix or '(none)'!r} "
-                f"(use {', '.join(SUPPORTED_SUFFIXES)})"
-            )
+            check_log_path(self.path)  # raises, naming the suffixes
         if any(ch.isspace() for ch in default_channel) or not default_channel:
             raise BusOpenError(f"log channel name {default_channel!r} must be one word")
         try:

@@ -13,6 +13,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from can_io.bus import BusOpenError
+from can_io.trafficlog import check_log_path, check_writable
 from cosim.quality import shift_timing, shuffle_p2p_m_s2, tip_quality
 from cosim.run import CosimResult, CosimScenario, run_cosim
 from plant_sim.nodes import ShiftEvent, TorqueStep
@@ -316,16 +318,29 @@ def _num(value: float | None, unit: str) -> str:
     return "     -" if value is None else f"{value:8.3f} {unit}"
 
 
+def _check_outputs(args: argparse.Namespace) -> None:
+    """--log and --plot, checked before the run rather than found unwritable after it."""
+    if args.log is not None:
+        check_log_path(args.log)
+    if args.plot is not None:
+        if args.plot.suffix.lower() != ".png":
+            raise UserError(
+                f"--plot {args.plot}: the plot is a PNG, give a file name ending in .png"
+            )
+        check_writable(args.plot, "plot")
+
+
 def run(args: argparse.Namespace) -> int:
     scenario = _scenario(args)
     try:
+        _check_outputs(args)
         calibration = load_config(args.config)
         params = load_params(args.plant_params)
-    except (TcuConfigError, ParameterError) as exc:
+    except (TcuConfigError, ParameterError, BusOpenError) as exc:
         raise UserError(str(exc)) from None
     try:
         result = run_cosim(scenario, calibration, params, log_path=args.log)
-    except ValueError as exc:  # a config combination the services refuse
+    except (ValueError, BusOpenError) as exc:  # a config combination the services refuse
         raise UserError(str(exc)) from None
     document = result_document(result)
     if args.plot is not None:

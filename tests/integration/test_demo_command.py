@@ -106,3 +106,25 @@ def test_a_shift_that_did_not_engage_exits_1_and_says_which(
     assert json.loads(captured.out)["shifts"][0]["engaged"] is False
     assert "1 of 1 requested shifts did not engage" in captured.err
     assert "to gear 2, requested at 0.100 s" in captured.err
+
+
+@pytest.mark.parametrize(
+    ("option", "path", "message"),
+    [
+        ("--log", "capture.txt", "unsupported suffix '.txt'"),
+        ("--log", "/proc/capture.log", "cannot write log file /proc/capture.log"),
+        ("--plot", "shift.jpgg", "the plot is a PNG"),
+        ("--plot", "/proc/shift.png", "cannot write plot /proc/shift.png"),
+    ],
+)
+def test_an_output_that_cannot_be_written_is_refused_before_the_run(
+    option: str, path: str, message: str, tmp_path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def no_run(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the run started")
+
+    monkeypatch.setattr(demo, "run_cosim", no_run)
+    target = path if path.startswith("/") else str(tmp_path / path)
+    with pytest.raises(UserError, match=message):
+        demo.run(parsed(option, target))
+    assert not list(tmp_path.iterdir())  # nothing left behind
