@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import configparser
 import os
+import shutil
 import socket
 import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
@@ -106,3 +108,57 @@ def test_setup_vcan_rejects_a_bad_interface_name() -> None:
     )
     assert result.returncode == 1
     assert "bad interface name" in result.stderr
+
+
+def _unit_environment(name: str) -> dict[str, str]:
+    unit = read_unit(name)
+    pairs = unit["Service"].get("Environment", "").split()
+    return dict(pair.split("=", 1) for pair in pairs)
+
+
+@pytest.mark.parametrize("unit", ["plant-sim.service", "tcu.service"])
+def test_the_unit_gives_numba_a_cache_directory_the_service_may_write(unit: str) -> None:
+    service = read_unit(unit)["Service"]
+    cache_dir = _unit_environment(unit)["NUMBA_CACHE_DIR"]
+    assert cache_dir == f"/var/cache/{service['CacheDirectory']}"
+
+
+def _can_remount_read_only() -> bool:
+    return os.geteuid() == 0 and shutil.which("unshare") is not None
+
+
+@pytest.mark.skipif(not _can_remount_read_only(), reason="needs root and unshare")
+@pytest.mark.parametrize(
+    ("with_cache_dir", "imports"), [(True, True), (False, False)], ids=["unit", "no-cache-dir"]
+)
+def test_the_plant_imports_from_a_read_only_install_with_the_units_cache_dir(
+    with_cache_dir: bool, imports: bool, tmp_path: Path
+) -> None:
+    """As under ProtectSystem=strict: the project and its environment read-only. With the
+    unit's NUMBA_CACHE_DIR the plant's kernel compiles and caches; without it, it cannot."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "XDG_CACHE"))}
+    env["HOME"] = str(PROJECT_DIR)  # ProtectHome: no writable home for numba's user cache
+    if with_cache_dir:
+        env["NUMBA_CACHE_DIR"] = str(tmp_path / "cache")
+    one_step = (
+        "from plant_sim.params import load_params; from plant_sim.plant import Plant; "
+        "Plant(load_params(), 'spring', initial_gear=1).advance(0.001)"
+    )
+    script = (
+        f"mount --bind {PROJECT_DIR} {PROJECT_DIR} && "
+        f"mount -o remount,bind,ro {PROJECT_DIR} && "
+        f'{sys.executable} -c "{one_step}"'
+    )
+    result = subprocess.run(
+        ["unshare", "-m", "sh", "-c", script],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert (result.returncode == 0) is imports, result.stderr[-1500:]
+    if not imports:
+        assert "no locator available" in result.stderr
+    else:
+        assert any((tmp_path / "cache").rglob("*.nbi"))  # the index numba writes
