@@ -6,7 +6,15 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test lint typecheck test-vcan bench bench-smoke clean
 
+PY_OK := import sys; sys.exit(sys.version_info < (3, 11))
+
 $(STAMP): pyproject.toml
+	@$(PYTHON) -c '$(PY_OK)' 2>/dev/null || { echo "make: this project needs Python >= 3.11;" \
+	  "'$(PYTHON)' is $$($(PYTHON) -V 2>&1 || echo missing): give one, e.g. make PYTHON=python3.11" >&2; \
+	  exit 1; }
+	@if test -x $(BIN)/python && ! $(BIN)/python -c '$(PY_OK)' 2>/dev/null; then \
+	  echo "make: $(VENV) was made with $$($(BIN)/python -V 2>&1): rebuilding it" >&2; \
+	  rm -rf $(VENV); fi
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
