@@ -32,15 +32,21 @@ def check_writable(path: Path, what: str) -> None:
         path.unlink(missing_ok=True)
 
 
-def check_log_path(path: str | Path) -> None:
-    """The checks :class:`TrafficLog` makes on opening, without writing the file."""
-    path = Path(path)
+def _log_suffix(path: Path) -> str:
+    """The log format's suffix, or a one-line error naming the supported ones."""
     suffix = path.suffix.lower()
     if suffix not in SUPPORTED_SUFFIXES:
         raise BusOpenError(
             f"log file {path}: unsupported suffix {suffix or '(none)'!r} "
             f"(use {', '.join(SUPPORTED_SUFFIXES)})"
         )
+    return suffix
+
+
+def check_log_path(path: str | Path) -> None:
+    """The checks :class:`TrafficLog` makes on opening, without writing the file."""
+    path = Path(path)
+    _log_suffix(path)
     check_writable(path, "log file")
 
 
@@ -53,9 +59,7 @@ class TrafficLog:
 
     def __init__(self, path: str | Path, *, default_channel: str = "vcan0") -> None:
         self.path = Path(path)
-        suffix = self.path.suffix.lower()
-        if suffix not in SUPPORTED_SUFFIXES:
-            check_log_path(self.path)  # raises, naming the suffixes
+        suffix = _log_suffix(self.path)
         if any(ch.isspace() for ch in default_channel) or not default_channel:
             raise BusOpenError(f"log channel name {default_channel!r} must be one word")
         try:
