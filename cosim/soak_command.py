@@ -225,7 +225,8 @@ def run(args: argparse.Namespace) -> int:
                 print(file=sys.stderr)
             done[0] = 0  # the progress line is ended
             if store is not None:
-                note = f"{len(store)} episodes kept in {args.results} (the same command resumes)"
+                kept = store.count_on_disk()
+                note = f"{kept} episodes kept in {args.results} (the same command resumes)"
             else:
                 note = f"{ran} episodes run, not kept (--results FILE keeps them)"
             print(f"tcu soak: interrupted: {note}", file=sys.stderr)

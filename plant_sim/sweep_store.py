@@ -133,6 +133,17 @@ class ResultStore:
     def __len__(self) -> int:
         return len(self.metrics)
 
+    def count_on_disk(self) -> int:
+        """Complete records in the file now: what an interrupted run has kept.
+
+        Read back rather than counted here, because a signal can end the run after a
+        record reached the disk and before this object counted it.
+        """
+        try:
+            return len(ResultStore(self.path))
+        except StoreError:
+            return len(self)
+
     def trace(self, key: str) -> ShiftTrace | None:
         path = self.trace_dir / f"{key}.npz"
         if not path.exists():

@@ -200,7 +200,8 @@ def run(args: argparse.Namespace) -> int:
             bar.close()
             bar = None
         if store is not None:
-            note = f"{len(store)} points kept in {args.results} (the same command resumes)"
+            kept = store.count_on_disk()
+            note = f"{kept} points kept in {args.results} (the same command resumes)"
         else:
             note = "no points kept (--results FILE keeps them)"
         print(f"plant-sim experiment: interrupted: {note}", file=sys.stderr)

@@ -176,3 +176,21 @@ def test_the_points_run_now_are_counted_on_a_new_file_and_on_a_reused_one(tmp_pa
     reused = ResultStore(path)
     ex.map_points(_specs()[:3], workers=1, store=reused)
     assert reused.added == 1 and len(reused) == 3  # two taken from it, one run now
+
+
+def test_a_record_on_disk_is_counted_as_kept_when_the_signal_lands_before_it_is_counted(
+    tmp_path: Path, monkeypatch
+) -> None:
+    store = ResultStore(tmp_path / "r.jsonl")
+    store.add("a" * 24, "first", {"t_s": 0.1})
+    real_fsync = __import__("os").fsync
+
+    def fsync_then_signal(fd: int) -> None:
+        real_fsync(fd)
+        raise KeyboardInterrupt  # SIGTERM/Ctrl-C just after the line reached the disk
+
+    monkeypatch.setattr("plant_sim.sweep_store.os.fsync", fsync_then_signal)
+    with pytest.raises(KeyboardInterrupt):
+        store.add("b" * 24, "second", {"t_s": 0.2})
+    assert len(store) == 1  # this object never counted the second record
+    assert store.count_on_disk() == 2 == len((tmp_path / "r.jsonl").read_text().splitlines())
