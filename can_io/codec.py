@@ -22,7 +22,7 @@ import cantools.database
 
 from can_io import e2e
 
-DEFAULT_DBC_PATH = Path(__file__).resolve().parent.parent / "dbc" / "spring_amt.dbc"
+DEFAULT_DBC_PATH = Path(__file__).resolve().parent / "data" / "spring_amt.dbc"
 """The project's CAN contract."""
 
 LOGICAL_BUSES: tuple[str, ...] = ("act", "pt")

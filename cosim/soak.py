@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from can_io.codec import DEFAULT_DBC_PATH
 from cosim.offline import run_offline
 from cosim.run import CosimScenario
 from plant_sim.nodes import ShiftEvent
@@ -42,7 +43,7 @@ _SOAK_SOURCES = tuple(
         Path(__file__),
         Path(__file__).with_name("offline.py"),
         _ROOT / "can_io" / "codec.py",
-        _ROOT / "dbc" / "spring_amt.dbc",
+        DEFAULT_DBC_PATH,
         *sorted((_ROOT / "tcu").rglob("*.py")),
     )
 )

@@ -50,6 +50,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from can_io.codec import DEFAULT_DBC_PATH
 from cosim.controllers import run_controller_engagement
 from plant_sim.cluster import add_scheduler_argument, scheduler_of
 from plant_sim.params import (
@@ -211,7 +212,7 @@ _CONTROL_SOURCES = tuple(
         Path(__file__).with_name("controllers.py"),
         Path(__file__).with_name("offline.py"),  # on_the_bus: what the strategy sees
         _ROOT / "can_io" / "codec.py",
-        _ROOT / "dbc" / "spring_amt.dbc",  # the signal resolutions
+        DEFAULT_DBC_PATH,  # the signal resolutions
         _ROOT / "tcu" / "config.py",
         *sorted((_ROOT / "tcu" / "control").glob("*.py")),
     )
