@@ -63,6 +63,12 @@ class TorqueShapingConfig(_Section):
     damping_unload_washout_s: float = _num(0.05, 0.01, 10.0, "s")
     # and smoothed with this one (the vehicle speed comes every 10 ms in 0.01 m/s steps)
     damping_filter_s: float = _num(0.004, 0.0, 0.1, "s")
+    # lash damping: a torque against the motor's speed relative to the output shaft (both at
+    # the motor). In contact the two turn together and it is idle; across the dog teeth's
+    # backlash, where a torque reversal lets the motor side run free, it slows the crossing
+    # so the flanks meet softly (0: off)
+    lash_damping_gain_nm_s_rad: float = _num(6.0, 0.0, 1000.0, "N·m/(rad/s)")
+    lash_damping_torque_max_nm: float = _num(20.0, 0.0, 500.0, "N·m")
 
     def _check(self) -> None:
         for key in ("damping_washout_s", "damping_unload_washout_s"):

@@ -26,6 +26,7 @@ from tcu.control.driveline import (
     DrivelineObserver,
     TorqueShaper,
     damping_torque_nm,
+    lash_damping_torque_nm,
     torque_rate_limit_nm_s,
 )
 from tcu.control.speed_sync import SpeedSyncController, speed_difference_rad_s
@@ -434,6 +435,11 @@ class TcuCore:
             obs.update_twist(
                 inputs.output_shaft_speed_rad_s, inputs.vehicle_speed_m_s, ratio, dt_s, washout_s
             )
+            if valid.inverter:
+                fresh = inputs.inverter_age_s < 0.5 * dt_s
+                obs.update_lash(
+                    inputs.motor_speed_rad_s, fresh, inputs.output_shaft_speed_rad_s, ratio
+                )
             d = self.config.driveline
             # the motor side turning with the wheels, at the vehicle's acceleration
             wheel_accel_rad_s2 = inputs.vehicle_accel_m_s2 / d.wheel_radius_m
@@ -468,6 +474,7 @@ class TcuCore:
         reducing = phase is P.TORQUE_REDUCTION
         shaped_nm = self.shaper.update(0.0 if reducing else goal_nm, rate_nm_s, dt_s)
         extra_nm = damping_torque_nm(self.config, self.observer.twist_rate_rad_s)
+        extra_nm += lash_damping_torque_nm(self.config, self.observer.lash_rate_rad_s)
         if reducing:
             # blended in as the torque falls: at its end the motor turns itself with the wheels
             start_nm = abs(self.reduction_from_nm)

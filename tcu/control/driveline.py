@@ -82,6 +82,7 @@ class DrivelineObserver:
         self.transmitted_nm = math.nan
         self.sample_time_s = math.nan
         self.twist_rate_rad_s = math.nan
+        self.lash_rate_rad_s = math.nan
         self._twist_mean_rad_s = math.nan
         self._ratio = math.nan
 
@@ -94,6 +95,7 @@ class DrivelineObserver:
     def reset_twist(self) -> None:
         """Forget the twist rate (out of gear, or the gear changed)."""
         self.twist_rate_rad_s = math.nan
+        self.lash_rate_rad_s = math.nan
         self._twist_mean_rad_s = math.nan
         self._ratio = math.nan
 
@@ -150,6 +152,27 @@ class DrivelineObserver:
         smooth = min(1.0, dt_s / self.filter_s) if self.filter_s > 0.0 else 1.0
         self.twist_rate_rad_s += (washed - self.twist_rate_rad_s) * smooth
         return self.twist_rate_rad_s
+
+    def update_lash(
+        self, motor_speed_rad_s: float, fresh: bool, output_shaft_rad_s: float, ratio: float
+    ) -> float:
+        """The motor's speed less the output shaft's through the gear (rad/s at the motor),
+        taken when a motor speed sample arrives, beside the output shaft's speed of that
+        moment (compared with a speed predicted between samples, it would carry the
+        prediction's error into the damping); held in between."""
+        if fresh:
+            self.lash_rate_rad_s = motor_speed_rad_s - ratio * output_shaft_rad_s
+        return self.lash_rate_rad_s
+
+
+def lash_damping_torque_nm(config: TcuConfig, lash_rate_rad_s: float) -> float:
+    """The lash damping's torque (N·m) against the motor's speed relative to the output
+    shaft; 0 when off or unknown."""
+    s = config.torque_shaping
+    if not s.damping or not math.isfinite(lash_rate_rad_s):
+        return 0.0
+    torque_nm = -s.lash_damping_gain_nm_s_rad * lash_rate_rad_s
+    return max(-s.lash_damping_torque_max_nm, min(s.lash_damping_torque_max_nm, torque_nm))
 
 
 def damping_torque_nm(config: TcuConfig, twist_rate_rad_s: float) -> float:

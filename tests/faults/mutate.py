@@ -81,6 +81,18 @@ MUTANTS = (
         "torque_nm = s.damping_gain_nm_s_rad * twist_rate_rad_s",
     ),
     Mutant(
+        "lash_damping_never_applied",
+        "tcu/core.py",
+        "extra_nm += lash_damping_torque_nm(self.config, self.observer.lash_rate_rad_s)",
+        "extra_nm += 0.0",
+    ),
+    Mutant(
+        "lash_damping_with_the_relative_speed",
+        "tcu/control/driveline.py",
+        "torque_nm = -s.lash_damping_gain_nm_s_rad * lash_rate_rad_s",
+        "torque_nm = s.lash_damping_gain_nm_s_rad * lash_rate_rad_s",
+    ),
+    Mutant(
         "torque_phases_at_the_plain_ramp_rate",
         "tcu/core.py",
         "torque_rate_limit_nm_s(self.config, ratio, jerk) if ratio else self.ramp_rate_nm_s",

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import statistics
 
 import numpy as np
 import pytest
@@ -117,3 +118,29 @@ def test_the_motor_taking_the_residual_away_calms_the_downshifts_engagement() ->
     alone = _downshift_engagement_jerks(off)
     assert assisted[1] <= 0.75 * alone[1]
     assert assisted[-1] < alone[-1]
+
+
+def _restore_jerks(calibration: TcuConfig) -> list[float]:
+    """The nominal upshift's max |jerk| while its torque returns, at six tooth phases."""
+    jerks = []
+    for phase in (0.0, 1 / 6, 2 / 6, 3 / 6, 4 / 6, 5 / 6):
+        result = run_offline(
+            CosimScenario.single_shift(), calibration, idle_dog_phase_fraction=phase
+        )
+        assert result.shifts and result.shifts[0][2].engaged
+        jerks.append(_jerk_in(result, P.TORQUE_RESTORE))
+    return jerks
+
+
+def test_lash_damping_lets_the_dog_flanks_meet_softly_as_the_upshifts_torque_returns() -> None:
+    # the new gear's wound guide-ring spring holds the dogs on their coast flanks; the
+    # restoring torque takes the motor side across the backlash, and undamped the flanks
+    # meet at about 1.6 rad/s (about 10 m/s³ at the wheels)
+    no_lash = dataclasses.replace(
+        CONFIG,
+        torque_shaping=dataclasses.replace(CONFIG.torque_shaping, lash_damping_gain_nm_s_rad=0.0),
+    )
+    damped = _restore_jerks(CONFIG)
+    undamped = _restore_jerks(no_lash)
+    assert statistics.median(damped) <= 0.9 * statistics.median(undamped)
+    assert max(damped) < max(undamped)

@@ -15,6 +15,7 @@ from tcu.control.driveline import (
     DrivelineObserver,
     TorqueShaper,
     damping_torque_nm,
+    lash_damping_torque_nm,
     torque_rate_limit_nm_s,
 )
 
@@ -157,3 +158,57 @@ def test_a_damping_filter_slower_than_its_washout_is_refused_with_the_key_named(
         config_from_mapping(
             {"torque_shaping": {"damping_filter_s": 0.05, "damping_washout_s": 0.04}}
         )
+
+
+def _lash_rates(free_from_s: float, net_nm: float, steps: int) -> list[float]:
+    """The lash rate's error, gear 2 at 10 m/s accelerating at 0.5 m/s² with the motor in
+    contact; from ``free_from_s`` the motor side runs free across the backlash with ``net_nm``
+    more than it transmits. Motor speed sampled every 5 ms as INV_Status sends it, the output
+    shaft every 1 ms."""
+    config = TcuConfig()
+    d = config.driveline
+    ratio = config.geometry.gear2_ratio
+    observer = DrivelineObserver(config)
+    relative_rad_s = 0.0
+    errors = []
+    for k in range(steps):
+        t = k * DT_S
+        v = 10.0 + 0.5 * t
+        shaft = d.final_drive_ratio * v / d.wheel_radius_m
+        if t >= free_from_s:
+            relative_rad_s += DT_S * net_nm / d.motor_side_inertia_kg_m2
+        motor = ratio * shaft + relative_rad_s
+        errors.append(observer.update_lash(motor, k % 5 == 0, shaft, ratio) - relative_rad_s)
+    return errors
+
+
+def test_the_lash_rate_is_idle_while_the_motor_turns_with_the_output_shaft() -> None:
+    errors = _lash_rates(free_from_s=10.0, net_nm=0.0, steps=1000)
+    assert max(abs(e) for e in errors) < 1e-9
+
+
+def test_the_lash_rate_follows_the_motor_running_free_across_the_backlash() -> None:
+    # 10 N·m free on the motor side: about 60 rad/s per second of relative speed; held between
+    # samples, the lash rate is at most one sample interval behind
+    errors = _lash_rates(free_from_s=0.5, net_nm=10.0, steps=560)
+    relative_rad_s = 10.0 / TcuConfig().driveline.motor_side_inertia_kg_m2 * 0.06
+    assert max(abs(e) for e in errors[-20:]) < 0.1 * relative_rad_s
+
+
+def test_the_lash_rate_is_forgotten_with_the_twist_out_of_gear() -> None:
+    observer = DrivelineObserver(TcuConfig())
+    observer.update_lash(300.0, True, 100.0, 2.4)
+    observer.reset_twist()
+    assert math.isnan(observer.lash_rate_rad_s)
+
+
+def test_lash_damping_opposes_the_relative_speed_within_its_limit() -> None:
+    config = TcuConfig()
+    s = config.torque_shaping
+    assert s.lash_damping_gain_nm_s_rad > 0.0  # shipped on
+    assert lash_damping_torque_nm(config, 1.0) == pytest.approx(-s.lash_damping_gain_nm_s_rad)
+    assert lash_damping_torque_nm(config, -1.0) == pytest.approx(s.lash_damping_gain_nm_s_rad)
+    assert lash_damping_torque_nm(config, 1e6) == -s.lash_damping_torque_max_nm
+    assert lash_damping_torque_nm(config, math.nan) == 0.0
+    off = dataclasses.replace(config, torque_shaping=TorqueShapingConfig(damping=False))
+    assert lash_damping_torque_nm(off, 5.0) == 0.0
