@@ -198,7 +198,9 @@ class PlantNodes:
             enable, force_n = False, 0.0
             if self._actuator_commanded and self.actuator_state != ACTUATOR_SAFE_STOP:
                 self.safe_stop_events += 1
-            self.actuator_state = ACTUATOR_SAFE_STOP if self._actuator_commanded else ACTUATOR_INIT
+            # INIT until the position sensor is valid (the simulated one is from the first
+            # cycle), then READY; SAFE_STOP once commands that came have stopped
+            self.actuator_state = ACTUATOR_SAFE_STOP if self._actuator_commanded else ACTUATOR_READY
         if motor_ok:
             self._inverter_commanded = True
             motor = self.rx.values("TCU_MotorCmd")
