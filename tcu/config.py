@@ -193,6 +193,10 @@ class SequencerConfig(_Section):
     # after SAC_Status was invalid (RX timeout, errors), no closed-loop force until its frames
     # have been valid this long: the reported force must first show that they are current
     actuator_resume_hold_s: float = _num(0.005, 0.0, 1.0, "s")
+    # at start-up an actuator may still report SAFE_STOP for a TCU that went silent before
+    # this one (a restart): INIT waits this long for it to accept our commands and leave
+    # SAFE_STOP, and only then counts it as ACTUATOR_REPORTED_FAULT
+    startup_safe_stop_s: float = _num(0.1, 0.0, 10.0, "s")
     # no closed-loop force on a position older than this (s; SAC_Status comes every 1 ms,
     # one frame late or lost is tolerated): frames held up behind a delayed one, or rejected
     # ones, leave the loop blind well inside the RX timeout

@@ -261,10 +261,14 @@ class Sequencer:
         none = FaultCode.NONE
 
         # SAFE_STOP after start-up: the actuator has dropped its force because our commands
-        # stopped arriving or failed E2E (its side of the safety contract); treat as a fault
+        # stopped arriving or failed E2E (its side of the safety contract); treat as a fault.
+        # In INIT it is the silence of the TCU before this one (a restart): our commands take
+        # it out of SAFE_STOP, so INIT waits for that, up to startup_safe_stop_s
+        safe_stop = inputs.actuator_state == ActuatorState.SAFE_STOP
+        waited_out = self.phase_time_s >= cfg.sequencer.startup_safe_stop_s - TIME_EPS_S
         actuator_faulted = valid.actuator and (
             inputs.actuator_state == ActuatorState.FAULT
-            or (inputs.actuator_state == ActuatorState.SAFE_STOP and phase is not P.INIT)
+            or (safe_stop and (phase is not P.INIT or waited_out))
         )
         inverter_faulted = valid.inverter and inputs.inverter_state == InverterState.FAULT
         if actuator_faulted:
@@ -309,7 +313,7 @@ class Sequencer:
         all_valid = valid.actuator and valid.inverter and valid.speed and valid.vehicle
         position_m = inputs.sleeve_position_m
         if phase is P.INIT:
-            if all_valid:
+            if all_valid and not safe_stop:
                 measured = gear_from_position(position_m, g.engaged_threshold_m, g.neutral_window_m)
                 if measured in (Gear.GEAR_1, Gear.GEAR_2):
                     events.append((Event.STARTUP_IN_GEAR, none))

@@ -266,6 +266,38 @@ def test_startup_waits_for_valid_inputs_then_reads_the_gear() -> None:
     assert out.target_gear is Gear.GEAR_1
 
 
+def test_a_restarted_tcu_waits_for_the_actuator_to_leave_the_safe_stop_its_silence_caused() -> None:
+    # the TCU before this one went silent: the actuator reports SAFE_STOP until it accepts
+    # this TCU's commands (which INIT sends, without enable)
+    core = TcuCore()
+    toy = ToyPlant()
+    stopped = dataclasses.replace(toy.inputs(), actuator_state=ActuatorState.SAFE_STOP)
+    for _ in range(30):
+        out = core.step(stopped, 0.001)
+        assert out.phase is P.INIT and out.fault_code is FaultCode.NONE
+        assert not out.shift_actuator_enable
+    ready = dataclasses.replace(toy.inputs(), actuator_state=ActuatorState.READY)
+    out = core.step(ready, 0.001)
+    assert out.phase is P.IN_GEAR and out.fault_code is FaultCode.NONE
+
+
+def test_an_actuator_that_stays_in_safe_stop_after_start_up_is_a_reported_fault() -> None:
+    core = TcuCore()
+    toy = ToyPlant()
+    stopped = dataclasses.replace(toy.inputs(), actuator_state=ActuatorState.SAFE_STOP)
+    wait_s = core.config.sequencer.startup_safe_stop_s
+    codes = [core.step(stopped, 0.001).fault_code for _ in range(round(wait_s / 0.001) + 5)]
+    assert codes[0] is FaultCode.NONE
+    assert codes[-1] is FaultCode.ACTUATOR_REPORTED_FAULT
+    assert core.phase is not P.IN_GEAR
+
+
+def test_safe_stop_once_in_gear_is_a_reported_fault_at_once() -> None:
+    core, toy = started()
+    stopped = dataclasses.replace(toy.inputs(), actuator_state=ActuatorState.SAFE_STOP)
+    assert core.step(stopped, 0.001).fault_code is FaultCode.ACTUATOR_REPORTED_FAULT
+
+
 def test_a_tcu_starting_beside_a_driving_motor_takes_its_torque_over_without_a_dip() -> None:
     # the motor already delivers the driver's demand when the TCU's inputs become valid
     core = TcuCore()
