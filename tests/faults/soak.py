@@ -170,9 +170,12 @@ def _classify(tcu: TcuService, plant: PlantService, target: int, initial: int) -
     return "undocumented"
 
 
-# long enough for the documented reactions: three entries of ENGAGE at their budget (first
-# try, retry, abort to the old gear) with the syncs between, then SAFE_NEUTRAL
-RUN_S = SHIFT_AT_S + 3.0 * (TcuConfig().sequencer.engage_budget_s + 0.5) + 0.5
+# long enough for the documented reactions: three entries of ENGAGE (first try, retry, abort
+# to the old gear), each at its budget once more for every tooth butt it resolves (a
+# resolution starts the budget anew), with the syncs between, then SAFE_NEUTRAL
+_SEQ = TcuConfig().sequencer
+_ENGAGE_MAX_S = _SEQ.engage_budget_s * (1 + TcuConfig().tooth_butt.attempts)
+RUN_S = SHIFT_AT_S + 3.0 * (_ENGAGE_MAX_S + _SEQ.speed_sync_budget_s) + 0.5
 
 
 def run_one(rng: random.Random, index: int, max_s: float = RUN_S) -> dict[str, Any]:

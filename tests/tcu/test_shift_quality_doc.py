@@ -28,6 +28,7 @@ def test_the_doc_states_values_for_the_torque_shaping_keys() -> None:
     keys = {key for key, _, _ in STATED}
     assert {"shift_jerk_max_m_s3", "in_gear_jerk_max_m_s3", "jerk_rise_s"} <= keys
     assert {"transmitted_zero_nm", "damping_gain_nm_s_rad", "damping_torque_max_nm"} <= keys
+    assert {"lash_damping_gain_nm_s_rad", "lash_damping_torque_max_nm"} <= keys
 
 
 @pytest.mark.parametrize(("key", "value", "unit"), STATED)
