@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -24,9 +25,30 @@ RUN_LIMIT_S = 300.0
 def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A fresh environment holding the project's wheel; its dependencies come from this one."""
     root = tmp_path_factory.mktemp("installed")
+    # built from a copy: the build writes build/ and *.egg-info beside the sources, and the
+    # checkout may be read-only
+    source = root / "source"
+    shutil.copytree(
+        REPO,
+        source,
+        symlinks=True,
+        ignore=shutil.ignore_patterns(
+            ".git", ".venv", "build", "*.egg-info", "__pycache__", ".*_cache", ".cache"
+        ),
+    )
     wheels = root / "wheels"
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "--wheel-dir", wheels, REPO],
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--quiet",
+            "--no-deps",
+            "--wheel-dir",
+            wheels,
+            source,
+        ],
         check=True,
         timeout=BUILD_LIMIT_S,
         cwd=root,
