@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import time
 import tomllib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,7 @@ from typing import Any
 import can
 
 from can_io.bus import BusConfig, BusesConfig
+from can_io.codec import Codec
 
 
 def read_toml(path: str | Path, error: type[Exception]) -> dict[str, Any]:
@@ -79,18 +81,68 @@ def stop_on_signals(stop: Callable[[], None]) -> Iterator[None]:
             signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
 
 
-def stamped(frame: can.Message, time_s: float) -> can.Message:
-    """A copy of ``frame`` stamped with ``time_s`` (simulated time in lockstep, so that two
-    runs write identical logs)."""
+def stamped(frame: can.Message, time_s: float, *, sent: bool = False) -> can.Message:
+    """A copy of ``frame`` for the traffic log, stamped with ``time_s`` and marked as sent or
+    received (the log's channel label is the log's own, not the bus object's)."""
     return can.Message(
         timestamp=time_s,
         arbitration_id=frame.arbitration_id,
         is_extended_id=frame.is_extended_id,
         is_remote_frame=frame.is_remote_frame,
         is_error_frame=frame.is_error_frame,
+        is_rx=not sent,
         dlc=frame.dlc,
         data=frame.data,
     )
+
+
+def log_time_s(frame: can.Message, now_s: float, *, lockstep: bool, sent: bool) -> float:
+    """The time a frame is logged at: simulated time in lockstep (two runs write identical
+    logs); in real time the wall clock, as the bus stamps what it receives, so that sent and
+    received frames share one time base."""
+    if lockstep:
+        return now_s
+    if not sent and frame.timestamp > 0.0:
+        return float(frame.timestamp)
+    return time.time()
+
+
+# python-can's udp_multicast cannot switch its multicast loopback off: a node receives the
+# frames it sends itself
+ECHOING_INTERFACES = frozenset({"udp_multicast"})
+
+
+def own_echo_ids(codec: Codec, senders: Iterable[str], buses: BusesConfig) -> frozenset[int]:
+    """Identifiers of the messages ``senders`` transmit, where a bus hands them back to their
+    sender (empty elsewhere). The lockstep frames (SIM_*) are left to the lockstep port."""
+    if not any(bus.interface in ECHOING_INTERFACES for bus in (buses.act, buses.pt)):
+        return frozenset()
+    return frozenset(
+        codec.message(name).frame_id
+        for sender in senders
+        for name in codec.messages_sent_by(sender)
+        if not name.startswith("SIM_")
+    )
+
+
+def without_echoes(frames: list[can.Message], echo_ids: frozenset[int]) -> list[can.Message]:
+    """``frames`` without the node's own frames handed back by an echoing bus."""
+    if not echo_ids:
+        return frames
+    return [f for f in frames if f.is_extended_id or f.arbitration_id not in echo_ids]
+
+
+def log_channel_of(buses: BusesConfig) -> str:
+    """The channel label of a traffic log: the powertrain bus's channel where it names one
+    (SocketCAN's can0, udp_multicast's group), vcan0 for the in-process virtual bus (a log
+    canplayer replays onto vcan0)."""
+    bus = buses.pt
+    if bus.interface == "virtual":
+        return "vcan0"
+    channel = bus.channel
+    if channel and all(ch.isalnum() or ch in "._-:" for ch in channel):
+        return channel
+    return "can0"
 
 
 def in_process_bus_note(buses: BusesConfig) -> str | None:

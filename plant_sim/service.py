@@ -46,7 +46,16 @@ from can_io.bus import (
 from can_io.codec import Codec
 from can_io.faulty_bus import FaultyBus, FrameFault, wrap_buses
 from can_io.lockstep import LockstepConfig, LockstepPort
-from can_io.service_support import override_buses, read_toml, stamped, stop_on_signals
+from can_io.service_support import (
+    log_channel_of,
+    log_time_s,
+    override_buses,
+    own_echo_ids,
+    read_toml,
+    stamped,
+    stop_on_signals,
+    without_echoes,
+)
 from can_io.trafficlog import TrafficLog
 from plant_sim.driver import metric_config
 from plant_sim.faults import PlantFaultInjector
@@ -125,7 +134,9 @@ class PlantServiceConfig:
     duration_s: float | None = None
     nodes: tuple[str, ...] = PLAYABLE_NODES
     log_path: Path | None = None
-    log_channel: str = "vcan0"
+    log_channel: str | None = None
+    """The traffic log's channel label (default: from the powertrain bus, see
+    :func:`can_io.service_support.log_channel_of`)."""
     kpi_path: Path | None = None
     params: PlantParams = field(default_factory=load_params)
     scenario: Scenario = field(default_factory=Scenario)
@@ -242,7 +253,7 @@ def plant_service_config_from_mapping(document: Mapping[str, Any]) -> PlantServi
         duration_s=None if duration is None else float(duration),
         nodes=tuple(str(n) for n in service.get("nodes", PLAYABLE_NODES)),
         log_path=Path(service["log"]) if "log" in service else None,
-        log_channel=str(service.get("log_channel", "vcan0")),
+        log_channel=None if service.get("log_channel") is None else str(service["log_channel"]),
         kpi_path=Path(service["kpi_out"]) if "kpi_out" in service else None,
         params=params,
         scenario=scenario_from_mapping(table.get("scenario", {})),
@@ -298,6 +309,7 @@ class PlantService:
         )
         self.nodes = PlantNodes(self.codec, self.plant, scenario.drive(), nodes=config.nodes)
         self.nodes.faults = plant_faults
+        self._echo_ids = own_echo_ids(self.codec, config.nodes, config.buses)
         self.buses = open_buses(config.buses)
         # fault injection (tests, bench scenarios): what the plant sends passes a FaultyBus
         self.faulty_buses: list[FaultyBus] = (
@@ -308,7 +320,10 @@ class PlantService:
         try:
             self.router = FrameRouter(self.codec, self.buses)
             self.log = (
-                TrafficLog(config.log_path, default_channel=config.log_channel)
+                TrafficLog(
+                    config.log_path,
+                    default_channel=config.log_channel or log_channel_of(config.buses),
+                )
                 if config.log_path is not None
                 else None
             )
@@ -334,9 +349,10 @@ class PlantService:
             self.port.announce()
 
     def _tick(self, frames: list[can.Message], now_s: float, dt_s: float | None = None) -> None:
+        frames = without_echoes(frames, self._echo_ids)
         if self.log is not None:
             for frame in frames:
-                self._log(frame, now_s)
+                self._log(frame, now_s, sent=False)
         self.nodes.receive(frames, now_s)
         out = self.nodes.tick(now_s, dt_s)
         if self.port is not None:
@@ -345,11 +361,12 @@ class PlantService:
         self.router.send(out)
         if self.log is not None:
             for frame in out:
-                self._log(frame, now_s)
+                self._log(frame, now_s, sent=True)
 
-    def _log(self, frame: can.Message, now_s: float) -> None:
+    def _log(self, frame: can.Message, now_s: float, *, sent: bool) -> None:
         assert self.log is not None
-        self.log.write(stamped(frame, now_s) if self.port is not None else frame)
+        time_s = log_time_s(frame, now_s, lockstep=self.port is not None, sent=sent)
+        self.log.write(stamped(frame, time_s, sent=sent))
 
     def lockstep_tick(self) -> None:
         """One lockstep tick (see :mod:`can_io.lockstep`)."""

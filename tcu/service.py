@@ -35,7 +35,16 @@ from can_io.bus import (
 from can_io.codec import Codec
 from can_io.faulty_bus import FaultyBus, FrameFault, wrap_buses
 from can_io.lockstep import LockstepConfig, LockstepPort
-from can_io.service_support import override_buses, read_toml, stamped, stop_on_signals
+from can_io.service_support import (
+    log_channel_of,
+    log_time_s,
+    override_buses,
+    own_echo_ids,
+    read_toml,
+    stamped,
+    stop_on_signals,
+    without_echoes,
+)
 from can_io.trafficlog import TrafficLog
 from tcu.clock import NS_PER_S, Clock, ManualClock, WallClock, apply_realtime
 from tcu.config import TcuConfig, TcuConfigError, config_from_mapping
@@ -61,7 +70,9 @@ class ServiceConfig:
     time_mode: str = "realtime"
     duration_s: float | None = None
     log_path: Path | None = None
-    log_channel: str = "vcan0"
+    log_channel: str | None = None
+    """The traffic log's channel label (default: from the powertrain bus, see
+    :func:`can_io.service_support.log_channel_of`)."""
     lockstep: LockstepConfig = field(default_factory=lambda: LockstepConfig(LOCKSTEP_PEERS))
     calibration: TcuConfig = field(default_factory=TcuConfig)
 
@@ -123,7 +134,7 @@ def service_config_from_mapping(document: Mapping[str, Any]) -> ServiceConfig:
         time_mode=str(service.get("time_mode", "realtime")),
         duration_s=None if duration is None else float(duration),
         log_path=None if log is None else Path(log),
-        log_channel=str(service.get("log_channel", "vcan0")),
+        log_channel=None if service.get("log_channel") is None else str(service["log_channel"]),
         lockstep=lockstep,
         calibration=calibration,
     )
@@ -186,6 +197,7 @@ class TcuService:
             stats_window=calibration.scheduler.stats_window,
         )
         self.node = TcuNode(self.codec, calibration, health=self._health)
+        self._echo_ids = own_echo_ids(self.codec, [NODE_NAME], config.buses)
         self.buses = open_buses(config.buses)
         # fault injection (tests, bench scenarios): what this TCU sends passes a FaultyBus
         self.faulty_buses: list[FaultyBus] = (
@@ -194,7 +206,10 @@ class TcuService:
         try:
             self.router = FrameRouter(self.codec, self.buses)
             self.log = (
-                TrafficLog(config.log_path, default_channel=config.log_channel)
+                TrafficLog(
+                    config.log_path,
+                    default_channel=config.log_channel or log_channel_of(config.buses),
+                )
                 if config.log_path is not None
                 else None
             )
@@ -263,9 +278,10 @@ class TcuService:
                 frames.extend(receive_pending(bus))
         else:
             frames, self._pending = self._pending, []
+        frames = without_echoes(frames, self._echo_ids)
         if self.log is not None:
             for frame in frames:
-                self._log(frame, now_s)
+                self._log(frame, now_s, sent=False)
         self.node.receive(frames, now_s)
         out = self.node.tick(now_s, dt_s)
         for frame in out:
@@ -273,7 +289,7 @@ class TcuService:
         self.router.send(out)
         if self.log is not None:
             for frame in out:
-                self._log(frame, now_s)
+                self._log(frame, now_s, sent=True)
         phase = self.node.phase
         outputs = self.node.last_outputs
         if self.records is not None and outputs is not None:
@@ -287,10 +303,10 @@ class TcuService:
         if fault is not (self.fault_changes[-1][1] if self.fault_changes else FaultCode.NONE):
             self.fault_changes.append((now_s, fault))
 
-    def _log(self, frame: can.Message, now_s: float) -> None:
+    def _log(self, frame: can.Message, now_s: float, *, sent: bool) -> None:
         assert self.log is not None
-        # lockstep: simulated time stamps, so two runs give identical logs
-        self.log.write(stamped(frame, now_s) if self.port is not None else frame)
+        time_s = log_time_s(frame, now_s, lockstep=self.port is not None, sent=sent)
+        self.log.write(stamped(frame, time_s, sent=sent))
 
     def start(self) -> None:
         """Announce this node to its lockstep peers (no-op in real time)."""
@@ -338,7 +354,7 @@ class TcuService:
         self.router.send(safe)
         if self.log is not None:
             for frame in safe:
-                self._log(frame, now_s)
+                self._log(frame, now_s, sent=True)
             self.log.close()
         if self.records is not None:
             self.records.close()
