@@ -51,11 +51,15 @@ class RxCounters:
     counter_sequence_errors: int = 0
     dlc_errors: int = 0
     timeouts: int = 0
-    """Transitions into the timed-out state (incl. a message that never arrived in time)."""
+    """Transitions into the timed-out state of a message that had arrived before."""
+    startup_timeouts: int = 0
+    """A message that had not arrived yet when its timeout ran out (at most 1: a node
+    starting before its peers), not a fault."""
 
     @property
     def faults(self) -> int:
-        """All failures of this message (everything except ``accepted``)."""
+        """All failures of this message (everything except ``accepted`` and the start-up
+        timeout)."""
         return (
             self.crc_errors
             + self.counter_repetitions
@@ -76,6 +80,15 @@ class BusRxCounters:
     error_frames: int = 0
     remote_frames: int = 0
     bus_timeouts: int = 0
+    """The bus falling silent after frames had arrived."""
+    bus_startup_timeouts: int = 0
+    """No frame at all yet when the bus timeout ran out (a node starting first), not a fault."""
+
+    @property
+    def ignored(self) -> int:
+        """Frames not used because the contract has no place for them: unknown and extended
+        identifiers, remote frames, error frames."""
+        return self.unknown_ids + self.error_frames + self.remote_frames
 
 
 class _MessageState:
@@ -94,6 +107,7 @@ class _MessageState:
         "last_counter",
         "length",
         "spec",
+        "startup_timeouts",
         "timed_out",
         "timeout_s",
         "timeouts",
@@ -121,6 +135,7 @@ class _MessageState:
         self.counter_sequence_errors = 0
         self.dlc_errors = 0
         self.timeouts = 0
+        self.startup_timeouts = 0
 
 
 class RxSupervisor:
@@ -168,6 +183,7 @@ class RxSupervisor:
         self._error_frames = 0
         self._remote_frames = 0
         self._bus_timeouts = 0
+        self._bus_startup_timeouts = 0
 
     # ----------------------------------------------------------------- loop calls
     def process(self, frame: can.Message, now_s: float) -> bool:
@@ -253,13 +269,19 @@ class RxSupervisor:
             reference_s = state.last_accepted_s if state.has_value else start_s
             if not state.timed_out and now_s - reference_s > state.timeout_s:
                 state.timed_out = True
-                state.timeouts += 1
+                if state.has_value:
+                    state.timeouts += 1
+                else:
+                    state.startup_timeouts += 1
                 # the next frame after a gap starts a new sequence: no counter error for it
                 state.last_counter = None
         bus_reference_s = self._last_frame_s if self._last_frame_s > -math.inf else start_s
         if not self._bus_timed_out and now_s - bus_reference_s > self.bus_timeout_s:
             self._bus_timed_out = True
-            self._bus_timeouts += 1
+            if self._bus_seen:
+                self._bus_timeouts += 1
+            else:
+                self._bus_startup_timeouts += 1
 
     # ----------------------------------------------------------------- application reads
     def _state(self, message_name: str) -> _MessageState:
@@ -317,8 +339,10 @@ class RxSupervisor:
             error_frames=self._error_frames,
             remote_frames=self._remote_frames,
             bus_timeouts=self._bus_timeouts,
+            bus_startup_timeouts=self._bus_startup_timeouts,
         )
 
     def total_faults(self) -> int:
-        """All supervision failures of all supervised messages plus bus timeouts."""
+        """All supervision failures of all supervised messages plus bus timeouts (not the
+        start-up timeouts of messages that had not arrived yet)."""
         return self._bus_timeouts + sum(self.counters(name).faults for name in self._states)

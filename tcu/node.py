@@ -183,6 +183,17 @@ class TcuNode:
             f"{_INPUT_SENDER[name]} ({name})" for name in INPUT_MESSAGES if not self.rx.valid(name)
         ]
 
+    def rx_fault_count(self) -> int:
+        """What ``TCU_Health.RxFaultCount`` reports: the receive supervision's faults (not the
+        start-up timeouts of inputs that had not arrived yet) and the frames ignored as having
+        no place in the contract (unknown or extended identifiers, remote and error frames)."""
+        return self.rx.total_faults() + self.rx.bus_counters.ignored
+
+    def rx_startup_timeouts(self) -> int:
+        """Inputs that had not arrived yet when their timeout ran out (a start before peers)."""
+        messages = sum(self.rx.counters(name).startup_timeouts for name in self.rx.message_names)
+        return messages + self.rx.bus_counters.bus_startup_timeouts
+
     @property
     def phase(self) -> ShiftPhase:
         return self.core.phase
@@ -283,7 +294,7 @@ class TcuNode:
             {
                 "SchedOverruns": min(health.overruns, 0xFFFF),
                 "SchedWorstLateness_s": health.worst_lateness_s,
-                "RxFaultCount": min(self.rx.total_faults(), 0xFFFF),
+                "RxFaultCount": min(self.rx_fault_count(), 0xFFFF),
                 "TxCount": self.frames_sent & 0xFFFF,
             },
         )

@@ -107,7 +107,8 @@ def run(args: argparse.Namespace) -> int:
         f"{shifts} shifts; scheduler {stats.ticks} ticks, {stats.overruns} overruns, "
         f"lateness p99 {stats.lateness_p99_s * 1e6:.0f} us, "
         f"max {stats.lateness_max_s * 1e6:.0f} us; "
-        f"RX faults {service.node.rx.total_faults()}"
+        f"RX faults {service.node.rx_fault_count()} "
+        f"(start-up timeouts {service.node.rx_startup_timeouts()}, not faults)"
         + (f"; lost lockstep peers {', '.join(service.lost_peers)}" if service.lost_peers else ""),
         flush=True,
     )

@@ -159,14 +159,38 @@ def test_timeout_after_ten_cycles_and_recovery(codec: Codec) -> None:
     assert supervisor.counters("SAC_Status").counter_sequence_errors == 0
 
 
-def test_a_message_that_never_arrives_times_out_once(codec: Codec) -> None:
+def test_a_message_that_never_arrives_times_out_once_as_a_start_up_not_a_fault(
+    codec: Codec,
+) -> None:
     supervisor = RxSupervisor(codec, ["INV_Status"])
     supervisor.update(0.0)
     supervisor.update(0.049)
-    assert supervisor.counters("INV_Status").timeouts == 0
+    assert supervisor.counters("INV_Status").startup_timeouts == 0
     supervisor.update(0.051)
-    assert supervisor.counters("INV_Status").timeouts == 1
+    counters = supervisor.counters("INV_Status")
+    assert (counters.startup_timeouts, counters.timeouts, counters.faults) == (1, 0, 0)
+    assert supervisor.total_faults() == 0
     assert not supervisor.valid("INV_Status")
+
+
+def test_a_message_lost_after_it_arrived_is_a_timeout_fault(codec: Codec) -> None:
+    supervisor, now_s = _primed(codec)
+    supervisor.update(now_s + TIMEOUT_S * 2)
+    counters = supervisor.counters("SAC_Status")
+    assert (counters.startup_timeouts, counters.timeouts, counters.faults) == (0, 1, 1)
+
+
+def test_frames_the_contract_has_no_place_for_are_counted_as_ignored(codec: Codec) -> None:
+    supervisor = RxSupervisor(codec, ["SAC_Status"])
+    frames = [
+        can.Message(arbitration_id=0x555, data=b"\x00"),  # unknown
+        can.Message(arbitration_id=0xB0, is_extended_id=True, data=b"\x00" * 8),
+        can.Message(arbitration_id=0xB0, is_remote_frame=True, dlc=8),
+        can.Message(is_error_frame=True),
+    ]
+    for frame in frames:
+        assert not supervisor.process(frame, 0.0)
+    assert supervisor.bus_counters.ignored == 4
 
 
 def test_bad_frames_alone_let_the_message_time_out(codec: Codec) -> None:
