@@ -17,6 +17,7 @@ from collections.abc import Sequence
 COMMAND_MODULES: tuple[str, ...] = (
     "tcu.commands.run",
     "tcu.commands.shift",
+    "tcu.commands.clear_faults",
     "cosim.demo",  # needs the plant as well: lives in the co-simulation harness
     "cosim.soak_command",
     "cosim.shift_grid",

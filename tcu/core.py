@@ -123,6 +123,17 @@ class TcuCore:
         """Clear the latched fault code (FAULT_LATCHED restarts from INIT)."""
         self.sequencer.clear_faults()
 
+    def clear_faults_when_idle(self) -> bool:
+        """A tester's clear (TESTER_ClearFaults): clear the latched fault code only with no
+        shift in progress (in gear, in neutral held, at start-up or latched); True if done."""
+        seq = self.sequencer
+        idle = seq.phase in (P.IN_GEAR, P.INIT, P.FAULT_LATCHED) or (
+            seq.phase is P.SAFE_NEUTRAL and seq.neutral_confirmed
+        )
+        if idle:
+            seq.clear_faults()
+        return idle
+
     @property
     def phase(self) -> ShiftPhase:
         return self.sequencer.phase

@@ -38,6 +38,7 @@ COMMAND_MESSAGES = ("TCU_ShiftCmd", "TCU_MotorCmd")
 STATUS_MESSAGES = ("TCU_Status", "TCU_Health")
 INPUT_MESSAGES = ("SAC_Status", "INV_Status", "TSM_Speeds", "VCU_Request", "VCU_Vehicle")
 MANUAL_REQUEST_MESSAGE = "TESTER_ShiftRequest"
+CLEAR_FAULTS_MESSAGE = "TESTER_ClearFaults"
 
 # Which DBC node each input message comes from, for the "no valid inputs from ..." report.
 _INPUT_SENDER = {
@@ -87,6 +88,9 @@ class TcuNode:
         self.status_tx = CyclicTx(codec, STATUS_MESSAGES)
         self.command_tx: CyclicTx | None = None
         self._manual_id = codec.message(MANUAL_REQUEST_MESSAGE).frame_id
+        self._clear_id = codec.message(CLEAR_FAULTS_MESSAGE).frame_id
+        self.clears_done = 0
+        self.clears_refused = 0
         self._health = health or HealthFigures
         self._last_time_s: float | None = None
         self.manual_requests = 0
@@ -104,18 +108,23 @@ class TcuNode:
 
     # ----------------------------------------------------------------- the cycle
     def receive(self, frames: Iterable[can.Message], now_s: float) -> None:
-        """Supervise received frames; a TESTER_ShiftRequest becomes a manual shift request."""
+        """Supervise received frames; a TESTER_ShiftRequest becomes a manual shift request,
+        a TESTER_ClearFaults a clear of the latched fault code where no shift is running."""
         for frame in frames:
-            if (
-                frame.arbitration_id == self._manual_id
-                and not frame.is_extended_id
-                and not frame.is_error_frame
-                and not frame.is_remote_frame
-            ):
+            tester = not (frame.is_extended_id or frame.is_error_frame or frame.is_remote_frame)
+            if tester and frame.arbitration_id == self._manual_id:
                 decoded = self.codec.decode(frame)
                 if decoded is not None:
                     self.manual_requests += 1
                     self.core.request_shift(int(decoded[1]["RequestedGear"]))
+                continue
+            if tester and frame.arbitration_id == self._clear_id:
+                decoded = self.codec.decode(frame)
+                if decoded is not None and int(decoded[1]["ClearLatchedFaults"]) == 1:
+                    if self.core.clear_faults_when_idle():
+                        self.clears_done += 1
+                    else:
+                        self.clears_refused += 1
                 continue
             self.rx.process(frame, now_s)
 

@@ -9,11 +9,9 @@ from dataclasses import dataclass
 
 import can
 
-from can_io.bus import BusOpenError, open_bus
-from can_io.codec import Codec, ContractError
+from can_io.codec import Codec
 from tcu.cli import UserError
-from tcu.commands.common import add_bus_options
-from tcu.service import ServiceConfigError, load_service_config, with_bus_overrides
+from tcu.commands.common import add_bus_options, open_tester_bus
 from tcu.types import FaultCode, ShiftPhase
 
 NAME = "shift"
@@ -42,27 +40,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        config = with_bus_overrides(
-            load_service_config(args.config), args.interface, args.channel, args.bitrate
-        )
-        if config.buses.pt.interface == "virtual":
-            raise UserError(
-                "the virtual bus reaches only this process, so no TCU can hear the request: "
-                "give the bus the TCU runs on, e.g. --interface socketcan --channel vcan0 "
-                '(README, "Two processes")'
-            )
-        codec = Codec()
-        bus = open_bus(config.buses.pt)
-    except (ServiceConfigError, BusOpenError, ContractError) as exc:
-        raise UserError(str(exc)) from None
+    channel, codec, bus = open_tester_bus(args)
     try:
         frame = codec.encode("TESTER_ShiftRequest", {"RequestedGear": args.gear})
         try:
             bus.send(frame, timeout=1.0)
         except can.CanError as exc:
-            raise UserError(f"cannot send on {config.buses.pt.channel}: {exc}") from None
-        print(f"sent TESTER_ShiftRequest gear {args.gear} on {config.buses.pt.channel}")
+            raise UserError(f"cannot send on {channel}: {exc}") from None
+        print(f"sent TESTER_ShiftRequest gear {args.gear} on {channel}")
         if args.wait <= 0:
             return 0
         verdict = wait_for_gear(bus, codec, args.gear, args.wait)

@@ -35,6 +35,8 @@ EXPECTED_MESSAGES = [
     (0x190, "TCU_Health", {"TCU"}, {"TESTER"}, "pt", 100, False,
      {"SchedOverruns", "SchedWorstLateness_s", "RxFaultCount", "TxCount"}),
     (0x300, "TESTER_ShiftRequest", {"TESTER"}, {"TCU"}, "pt", None, False, {"RequestedGear"}),
+    (0x301, "TESTER_ClearFaults", {"TESTER"}, {"TCU"}, "pt", None, False,
+     {"ClearLatchedFaults"}),
     (0x7E0, "SIM_Tick", {"SIM"}, {"TCU", "SAC", "INV", "TSM", "VCU"}, "all", None, False,
      {"TickIndex", "SimTime_s"}),
     (0x7E1, "SIM_TickDone", {"TCU", "SAC", "INV", "TSM", "VCU"}, {"SIM"}, "all", None, False,
@@ -47,6 +49,7 @@ EXPECTED_CHOICES = {
     "InverterState": {0: "INIT", 1: "READY", 2: "TORQUE", 3: "SPEED", 4: "FAULT"},
     "ShiftRequest": {0: "NONE", 1: "GEAR_1", 2: "GEAR_2"},
     "RequestedGear": {0: "NONE", 1: "GEAR_1", 2: "GEAR_2"},
+    "ClearLatchedFaults": {0: "FALSE", 1: "TRUE"},
     "CurrentGear": {0: "NEUTRAL", 1: "GEAR_1", 2: "GEAR_2", 15: "UNKNOWN"},
     "TargetGear": {0: "NEUTRAL", 1: "GEAR_1", 2: "GEAR_2", 15: "UNKNOWN"},
     "ShiftPhase": dict(enumerate(

@@ -1,4 +1,5 @@
-"""TCU_Health's RxFaultCount: what it counts and what it does not."""
+"""TCU_Health's RxFaultCount (what it counts and what it does not) and the tester frames the
+node takes itself."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import can
 from can_io.codec import Codec
 from tcu.config import TcuConfig
 from tcu.node import INPUT_MESSAGES, TcuNode
+from tcu.types import FaultCode
 
 DT_S = 0.001
 
@@ -50,3 +52,19 @@ def test_frames_with_no_place_in_the_contract_are_counted_in_rx_fault_count() ->
     health = _run(node, codec, 201, ignored)
     assert node.rx_fault_count() == 3
     assert _health_rx_fault_count(codec, health) == 3
+
+
+def _clear_frame(codec: Codec, clear: int = 1) -> can.Message:
+    return codec.encode("TESTER_ClearFaults", {"ClearLatchedFaults": clear})
+
+
+def test_a_tester_clear_frame_releases_a_code_latched_at_start_up() -> None:
+    codec = Codec()
+    node = TcuNode(codec, TcuConfig())
+    node.core.sequencer.latched_fault = FaultCode.ACTUATOR_REPORTED_FAULT  # latched in INIT
+    node.receive([_clear_frame(codec, 0)], 0.0)
+    assert node.core.sequencer.latched_fault is FaultCode.ACTUATOR_REPORTED_FAULT
+    node.receive([_clear_frame(codec)], 0.0)
+    assert node.core.sequencer.latched_fault is FaultCode.NONE
+    assert (node.clears_done, node.clears_refused) == (1, 0)
+    assert node.rx_fault_count() == 0  # a tester frame is not an unknown one

@@ -439,6 +439,37 @@ def test_safe_neutral_timeout_latches_the_fault_and_clear_restarts() -> None:
     assert history[-1].phase is P.IN_GEAR and history[-1].fault_code is FaultCode.NONE
 
 
+def test_a_testers_clear_in_gear_releases_the_latched_code() -> None:
+    core, toy = started()
+    faulted = dataclasses.replace(toy.inputs(), inverter_state=InverterState.FAULT)
+    assert core.step(faulted, 0.001).fault_code is FaultCode.INVERTER_REPORTED_FAULT
+    assert core.clear_faults_when_idle()
+    assert core.step(toy.inputs(), 0.001).fault_code is FaultCode.NONE
+    core.request_shift(2)  # shifts are allowed again
+    assert P.TORQUE_REDUCTION in phases(run(core, toy, 0.05))
+
+
+def test_a_testers_clear_during_a_shift_is_refused() -> None:
+    core, toy = started()
+    core.request_shift(2)
+    assert run_until(core, toy, P.SPEED_SYNC, 2.0)[-1].phase is P.SPEED_SYNC
+    core.sequencer.latched_fault = FaultCode.VEHICLE_RX_INVALID  # a code latched mid-shift
+    assert not core.clear_faults_when_idle()
+    assert core.sequencer.latched_fault is FaultCode.VEHICLE_RX_INVALID
+
+
+def test_a_testers_clear_of_a_latched_fault_restarts_from_init() -> None:
+    core, toy = started()
+    toy.stuck = True
+    toy.x_m = -0.004
+    assert run(core, toy, 1.0)[-1].phase is P.FAULT_LATCHED
+    toy.stuck = False
+    toy.x_m = -0.010
+    assert core.clear_faults_when_idle()
+    history = run(core, toy, 0.05)
+    assert history[-1].phase is P.IN_GEAR and history[-1].fault_code is FaultCode.NONE
+
+
 BAD_VALUES = [float("nan"), float("inf"), -float("inf"), 1e300]
 
 
