@@ -52,7 +52,9 @@ class LockstepConfig:
     """
 
     peers: tuple[str, ...]
-    startup_timeout_s: float = 30.0
+    # generous: a process starting on an emulated CPU (the vcan VM) spends about 40 s in its
+    # imports and the plant's first compilation, and its peer waits for it all that time
+    startup_timeout_s: float = 120.0
     peer_timeout_s: float = 5.0
     hello_period_s: float = 0.05
 

@@ -21,6 +21,7 @@ from plant_sim.nodes import ShiftEvent, TorqueStep
 from plant_sim.params import ParameterError, load_params
 from plant_sim.service import ShiftResult
 from tcu.cli import UserError
+from tcu.commands.common import late_run_note
 from tcu.config import STRATEGY_NAMES, TcuConfigError, load_config
 
 NAME = "demo"
@@ -222,7 +223,7 @@ def result_document(result: CosimResult) -> dict[str, Any]:
             "lateness_p99_s": stats.lateness_p99_s,
             "lateness_max_s": stats.lateness_max_s,
         },
-        "rx_faults": result.tcu.node.rx.total_faults(),
+        "rx_faults": result.tcu.node.rx_fault_count(),
     }
 
 
@@ -355,6 +356,11 @@ def run(args: argparse.Namespace) -> int:
             print(f"candump log: {args.log}")
         if args.plot is not None:
             print(f"plot: {args.plot}")
+    if scenario.time_mode == "realtime":
+        tcu = result.tcu
+        late = late_run_note(tcu.scheduler.stats(), tcu.node.rx_fault_count(), tcu.base_period_s)
+        if late is not None:
+            print(f"tcu demo: {late}", file=sys.stderr)
     return _exit_status(scenario, document)
 
 

@@ -239,7 +239,9 @@ def plant_service_config_from_mapping(document: Mapping[str, Any]) -> PlantServi
     try:
         lockstep = LockstepConfig(
             ("TCU",),
-            startup_timeout_s=float(service.get("lockstep_startup_timeout_s", 30.0)),
+            startup_timeout_s=float(
+                service.get("lockstep_startup_timeout_s", LockstepConfig.startup_timeout_s)
+            ),
             peer_timeout_s=float(service.get("lockstep_peer_timeout_s", 5.0)),
         )
     except ValueError as exc:

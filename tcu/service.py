@@ -120,7 +120,9 @@ def service_config_from_mapping(document: Mapping[str, Any]) -> ServiceConfig:
         calibration = config_from_mapping(table)
         lockstep = LockstepConfig(
             LOCKSTEP_PEERS,
-            startup_timeout_s=float(service.get("lockstep_startup_timeout_s", 30.0)),
+            startup_timeout_s=float(
+                service.get("lockstep_startup_timeout_s", LockstepConfig.startup_timeout_s)
+            ),
             peer_timeout_s=float(service.get("lockstep_peer_timeout_s", 5.0)),
         )
     except TcuConfigError:

@@ -11,6 +11,11 @@ if TYPE_CHECKING:
     import can
 
     from can_io.codec import Codec
+    from tcu.scheduler import SchedulerStats
+
+# a real-time run whose ticks came this late missed the 1 ms deadlines the input timeouts
+# (10 cycles of the 1 ms messages) are sized for
+LATE_TICK_S = 0.005
 
 
 def add_bus_options(parser: argparse.ArgumentParser) -> None:
@@ -60,3 +65,18 @@ def open_tester_bus(args: argparse.Namespace) -> tuple[str, Codec, can.BusABC]:
     except (ServiceConfigError, BusOpenError, ContractError) as exc:
         raise UserError(str(exc)) from None
     return config.buses.pt.channel, codec, bus
+
+
+def late_run_note(stats: SchedulerStats, rx_faults: int, base_period_s: float) -> str | None:
+    """What a real-time run that did not get the CPU in time should say, or None: the ticks
+    that came late, what that did to the inputs, and what helps."""
+    if stats.overruns == 0 and stats.missed_ticks == 0 and stats.lateness_max_s < LATE_TICK_S:
+        return None
+    return (
+        f"{stats.overruns} of {stats.ticks} ticks overran their {base_period_s * 1e3:g} ms "
+        f"period and {stats.missed_ticks} were missed (worst lateness "
+        f"{stats.lateness_max_s * 1e3:.1f} ms), with {rx_faults} RX faults: this process did "
+        "not get the CPU in time, and late ticks time the inputs out. Run it at real-time "
+        "priority: as root `chrt -f 20 COMMAND`, or `realtime_priority = 20` under "
+        '[scheduler] in the config (README, "Two processes")'
+    )

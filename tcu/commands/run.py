@@ -11,7 +11,7 @@ from can_io.codec import ContractError
 from can_io.lockstep import LockstepError
 from can_io.service_support import in_process_bus_note
 from tcu.cli import UserError
-from tcu.commands.common import add_bus_options
+from tcu.commands.common import add_bus_options, late_run_note
 from tcu.config import TcuConfigError
 from tcu.service import (
     TIME_MODES,
@@ -112,4 +112,8 @@ def run(args: argparse.Namespace) -> int:
         + (f"; lost lockstep peers {', '.join(service.lost_peers)}" if service.lost_peers else ""),
         flush=True,
     )
+    if config.time_mode == "realtime":
+        late = late_run_note(stats, service.node.rx_fault_count(), service.base_period_s)
+        if late is not None:
+            print(f"tcu run: {late}", file=sys.stderr, flush=True)
     return 0
