@@ -4,7 +4,7 @@ cluster. Results are handed over as they finish, so callers can store each one a
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Any
 
@@ -89,19 +89,25 @@ def run_each(
             on_result(index, fn(item))
         return
     own = executor is None
-    pool = executor or ProcessPoolExecutor(max_workers=min(workers, len(items)))
-    futures = {pool.submit(fn, item): index for index, item in enumerate(items)}
+    pool: Executor | None = executor
+    futures: dict[Future[Any], int] = {}
     try:
+        # inside the try: a Ctrl-C while the pool starts its workers (the first submits spawn
+        # them) must stop them too, or the interpreter's exit waits for them for ever
+        if pool is None:
+            pool = ProcessPoolExecutor(max_workers=min(workers, len(items)))
+        for index, item in enumerate(items):
+            futures[pool.submit(fn, item)] = index
         for future in as_completed(futures):
             on_result(futures[future], future.result())
     except BaseException:
-        if own:
+        if own and isinstance(pool, ProcessPoolExecutor):
             _stop_workers(pool)  # interrupted: a running item is not waited for
         raise
     finally:
         for future in futures:
             future.cancel()
-        if own:
+        if own and pool is not None:
             pool.shutdown(cancel_futures=True)
 
 
