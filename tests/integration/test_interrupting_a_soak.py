@@ -144,6 +144,40 @@ def test_ctrl_c_on_a_terminal_stops_the_soak_and_the_same_command_resumes(
     assert kept_episodes(results) - kept <= 3 < kept + 1
 
 
+def test_ctrl_c_on_a_terminal_stops_a_parallel_experiment_and_says_what_it_kept(
+    tmp_path: Path,
+) -> None:
+    results = tmp_path / "tty-force.jsonl"
+    forces = ",".join(str(force_n) for force_n in range(100, 300, 5))
+    command = [PLANT_SIM, "experiment", "force", "--values", forces, "--workers", "2"]
+    pid, fd = pty.fork()
+    if pid == 0:  # the child: the sweep on the pseudo-terminal
+        os.execv(PLANT_SIM, [*command, "--results", str(results)])
+    try:
+        wait_for_episodes(results)
+        os.write(fd, b"\x03")  # Ctrl-C: SIGINT to the terminal's foreground group
+        output = b""
+        deadline = time.monotonic() + EXIT_LIMIT_S
+        while time.monotonic() < deadline:
+            try:
+                chunk = os.read(fd, 4096)
+            except OSError:
+                break
+            if not chunk:
+                break
+            output += chunk
+        _, status = os.waitpid(pid, 0)
+    finally:
+        os.close(fd)
+    text = output.decode(errors="replace")
+    if os.waitstatus_to_exitcode(status) == 0:
+        pytest.skip("the sweep finished before the signal")  # a fast machine: nothing to see
+    assert os.waitstatus_to_exitcode(status) == 130, text
+    assert_all_gone(str(results))
+    assert f"interrupted: {kept_episodes(results)} points kept in {results}" in text
+    assert "Traceback" not in text
+
+
 @pytest.fixture(autouse=True)
 def _no_strays(tmp_path: Path) -> None:
     yield  # type: ignore[misc]
