@@ -279,6 +279,14 @@ class SpeedSyncConfig(_Section):
     # stale; a larger deadband leaves more of the residual to the synchronizer (1 rad/s: the
     # grid's spring downshift median 9.7 -> 11.5 m/s³)
     engage_deadband_rad_s: float = _num(0.3, 0.0, 50.0, "rad/s")
+    # how far from neutral the sleeve has come before the EM helps, per target gear (m). Into
+    # gear 2 the help waits until the sleeve is through the guide ring (3.5 mm on the shipped
+    # gearbox): taken away earlier, the speed difference the spring synchronizer needs to open
+    # its ring is missing and the sleeve butts on the dog chamfers (the grid's spring upshifts:
+    # 7 -> 9 of 9 points within 10 m/s³ at every phase, 80 ms quicker at the median). Into
+    # gear 1 the synchronizer turns four times the inertia and needs the help from the start
+    engage_assist_from_gear1_m: float = _num(0.0008, 0.0, 0.03, "m")
+    engage_assist_from_gear2_m: float = _num(0.004, 0.0, 0.03, "m")
 
 
 @dataclass(frozen=True, slots=True)

@@ -105,6 +105,10 @@ class TcuCore:
         self.engage_deadband_rad_s = cfg.speed_sync.engage_deadband_rad_s
         self.assist_dw_rad_s: float | None = None  # last cycle's dw while the motor helped
         self.first_contact_m = cfg.geometry.first_contact_m
+        self.assist_from_m = {
+            Gear.GEAR_1: max(cfg.speed_sync.engage_assist_from_gear1_m, self.first_contact_m),
+            Gear.GEAR_2: max(cfg.speed_sync.engage_assist_from_gear2_m, self.first_contact_m),
+        }
         self.stall_push_force_n = cfg.tooth_butt.stall_push_force_n
         self.internal_error_count = 0
         self.last_valid = Validity(False, False, False, False)
@@ -261,7 +265,8 @@ class TcuCore:
                     force_n = self.engage_strategy.update(target_m, position_m, velocity_m_s, dt_s)
                     if seq.push_boost and force_n * target_m > 0.0:
                         force_n = math.copysign(max(abs(force_n), self.stall_push_force_n), force_n)
-                    reached = position_m * math.copysign(1.0, target_m) >= self.first_contact_m
+                    along_m = position_m * math.copysign(1.0, target_m)
+                    reached = along_m >= self.assist_from_m.get(seq.target_gear, math.inf)
                     assisting = phase is P.ENGAGE and reached
             elif phase is P.DISENGAGE or (phase is P.SAFE_NEUTRAL and not seq.neutral_confirmed):
                 force_n = self.disengage_strategy.update(0.0, position_m, velocity_m_s, dt_s)

@@ -93,6 +93,12 @@ MUTANTS = (
         "torque_nm = s.lash_damping_gain_nm_s_rad * lash_rate_rad_s",
     ),
     Mutant(
+        "assist_from_first_contact_into_either_gear",
+        "tcu/core.py",
+        "reached = along_m >= self.assist_from_m.get(seq.target_gear, math.inf)",
+        "reached = along_m >= self.first_contact_m",
+    ),
+    Mutant(
         "torque_phases_at_the_plain_ramp_rate",
         "tcu/core.py",
         "torque_rate_limit_nm_s(self.config, ratio, jerk) if ratio else self.ramp_rate_nm_s",

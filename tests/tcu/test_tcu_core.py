@@ -97,15 +97,17 @@ def _engage_torques(config: TcuConfig) -> list[tuple[float, float, float]]:
     return seen
 
 
-def test_in_engage_the_motor_takes_the_residual_away_once_the_sleeve_is_at_the_synchronizer() -> (
+def test_in_engage_the_motor_takes_the_residual_away_once_the_sleeve_is_through_the_ring() -> (
     None
 ):
     config = TcuConfig()
-    first_contact_m = config.geometry.first_contact_m
+    # into gear 2 from where the spring synchronizer's guide ring has opened, not before
+    start_m = config.speed_sync.engage_assist_from_gear2_m
+    assert start_m > config.geometry.first_contact_m
     seen = _engage_torques(config)
     assisted = [(x, dw, t) for x, dw, t in seen if t != 0.0]
     assert assisted, "no assist at all"
-    assert all(x >= first_contact_m for x, _, _ in assisted)
+    assert all(x >= start_m for x, _, _ in assisted)
     assert all(t * dw < 0.0 for _, dw, t in assisted)  # towards synchronism, never away
     kp = config.speed_sync.engage_kp_nm_per_rad_s
     deadband = config.speed_sync.engage_deadband_rad_s
