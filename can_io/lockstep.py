@@ -52,9 +52,10 @@ class LockstepConfig:
     """
 
     peers: tuple[str, ...]
-    # generous: a process starting on an emulated CPU (the vcan VM) spends about 40 s in its
-    # imports and the plant's first compilation, and its peer waits for it all that time
-    startup_timeout_s: float = 120.0
+    # generous: a process starting on an emulated CPU (the vcan VM) spends minutes in its
+    # imports and the plant's first compilation (more than 120 s beside other work), and its
+    # peer waits for it all that time; the services say at start how long they wait
+    startup_timeout_s: float = 300.0
     peer_timeout_s: float = 5.0
     hello_period_s: float = 0.05
 

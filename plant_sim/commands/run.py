@@ -94,6 +94,14 @@ def run(args: argparse.Namespace) -> int:
         file=sys.stderr if args.json else sys.stdout,
         flush=True,
     )
+    if config.time_mode == "lockstep":
+        lockstep = config.lockstep
+        print(
+            f"waiting up to {lockstep.startup_timeout_s:g} s for the lockstep peers "
+            f"{', '.join(lockstep.peers)}",
+            file=sys.stderr if args.json else sys.stdout,
+            flush=True,
+        )
     note = in_process_bus_note(buses)
     if note is not None:
         print(note, file=sys.stderr, flush=True)

@@ -89,6 +89,13 @@ def run(args: argparse.Namespace) -> int:
         f"{config.calibration.strategy.engage}",
         flush=True,
     )
+    if config.time_mode == "lockstep":
+        lockstep = config.lockstep
+        print(
+            f"waiting up to {lockstep.startup_timeout_s:g} s for the lockstep peers "
+            f"{', '.join(lockstep.peers)}",
+            flush=True,
+        )
     note = in_process_bus_note(buses)
     if note is not None:
         print(note, file=sys.stderr, flush=True)
