@@ -97,9 +97,7 @@ def _engage_torques(config: TcuConfig) -> list[tuple[float, float, float]]:
     return seen
 
 
-def test_in_engage_the_motor_takes_the_residual_away_once_the_sleeve_is_through_the_ring() -> (
-    None
-):
+def test_in_engage_the_motor_takes_the_residual_away_once_the_sleeve_is_through_the_ring() -> None:
     config = TcuConfig()
     # into gear 2 from where the spring synchronizer's guide ring has opened, not before
     start_m = config.speed_sync.engage_assist_from_gear2_m
