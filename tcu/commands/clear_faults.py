@@ -12,7 +12,7 @@ import can
 
 from can_io.codec import Codec
 from tcu.cli import UserError
-from tcu.commands.common import add_bus_options, open_tester_bus
+from tcu.commands.common import add_bus_options, open_tester_bus, send_tester_frame
 from tcu.sequencer.sequencer import TRANSIENT_CODES
 from tcu.types import FaultCode
 
@@ -41,11 +41,7 @@ def run(args: argparse.Namespace) -> int:
     channel, codec, bus = open_tester_bus(args)
     try:
         frame = codec.encode("TESTER_ClearFaults", {"ClearLatchedFaults": 1})
-        try:
-            bus.send(frame, timeout=1.0)
-        except can.CanError as exc:
-            raise UserError(f"cannot send on {channel}: {exc}") from None
-        print(f"sent TESTER_ClearFaults on {channel}")
+        send_tester_frame(bus, channel, frame, "TESTER_ClearFaults")
         if args.wait <= 0:
             return 0
         cleared, message = wait_for_clear(bus, codec, args.wait)

@@ -80,3 +80,16 @@ def late_run_note(stats: SchedulerStats, rx_faults: int, base_period_s: float) -
         "priority: as root `chrt -f 20 COMMAND`, or `realtime_priority = 20` under "
         '[scheduler] in the config (README, "Two processes")'
     )
+
+
+def send_tester_frame(bus: can.BusABC, channel: str, frame: can.Message, what: str) -> None:
+    """Send one tester frame, saying so; a send that fails is a one-line error."""
+    import can
+
+    from tcu.cli import UserError
+
+    try:
+        bus.send(frame, timeout=1.0)
+    except can.CanError as exc:
+        raise UserError(f"cannot send on {channel}: {exc}") from None
+    print(f"sent {what} on {channel}")

@@ -10,8 +10,7 @@ from dataclasses import dataclass
 import can
 
 from can_io.codec import Codec
-from tcu.cli import UserError
-from tcu.commands.common import add_bus_options, open_tester_bus
+from tcu.commands.common import add_bus_options, open_tester_bus, send_tester_frame
 from tcu.types import FaultCode, ShiftPhase
 
 NAME = "shift"
@@ -43,11 +42,7 @@ def run(args: argparse.Namespace) -> int:
     channel, codec, bus = open_tester_bus(args)
     try:
         frame = codec.encode("TESTER_ShiftRequest", {"RequestedGear": args.gear})
-        try:
-            bus.send(frame, timeout=1.0)
-        except can.CanError as exc:
-            raise UserError(f"cannot send on {channel}: {exc}") from None
-        print(f"sent TESTER_ShiftRequest gear {args.gear} on {channel}")
+        send_tester_frame(bus, channel, frame, f"TESTER_ShiftRequest gear {args.gear}")
         if args.wait <= 0:
             return 0
         verdict = wait_for_gear(bus, codec, args.gear, args.wait)
