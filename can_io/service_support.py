@@ -96,15 +96,17 @@ def stamped(frame: can.Message, time_s: float, *, sent: bool = False) -> can.Mes
     )
 
 
-def log_time_s(frame: can.Message, now_s: float, *, lockstep: bool, sent: bool) -> float:
-    """The time a frame is logged at: simulated time in lockstep (two runs write identical
-    logs); in real time the wall clock, as the bus stamps what it receives, so that sent and
-    received frames share one time base."""
+def logged(frame: can.Message, now_s: float, *, lockstep: bool, sent: bool) -> can.Message:
+    """The copy of ``frame`` a traffic log writes: stamped with simulated time in lockstep (two
+    runs write identical logs), in real time with the wall clock, as the bus stamps what it
+    receives, so that sent and received frames share one time base; marked sent or received."""
     if lockstep:
-        return now_s
-    if not sent and frame.timestamp > 0.0:
-        return float(frame.timestamp)
-    return time.time()
+        time_s = now_s
+    elif not sent and frame.timestamp > 0.0:
+        time_s = float(frame.timestamp)
+    else:
+        time_s = time.time()
+    return stamped(frame, time_s, sent=sent)
 
 
 # python-can's udp_multicast cannot switch its multicast loopback off: a node receives the

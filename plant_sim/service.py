@@ -48,11 +48,10 @@ from can_io.faulty_bus import FaultyBus, FrameFault, wrap_buses
 from can_io.lockstep import LockstepConfig, LockstepPort
 from can_io.service_support import (
     log_channel_of,
-    log_time_s,
+    logged,
     override_buses,
     own_echo_ids,
     read_toml,
-    stamped,
     stop_on_signals,
     without_echoes,
 )
@@ -367,8 +366,7 @@ class PlantService:
 
     def _log(self, frame: can.Message, now_s: float, *, sent: bool) -> None:
         assert self.log is not None
-        time_s = log_time_s(frame, now_s, lockstep=self.port is not None, sent=sent)
-        self.log.write(stamped(frame, time_s, sent=sent))
+        self.log.write(logged(frame, now_s, lockstep=self.port is not None, sent=sent))
 
     def lockstep_tick(self) -> None:
         """One lockstep tick (see :mod:`can_io.lockstep`)."""

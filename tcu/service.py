@@ -37,11 +37,10 @@ from can_io.faulty_bus import FaultyBus, FrameFault, wrap_buses
 from can_io.lockstep import LockstepConfig, LockstepPort
 from can_io.service_support import (
     log_channel_of,
-    log_time_s,
+    logged,
     override_buses,
     own_echo_ids,
     read_toml,
-    stamped,
     stop_on_signals,
     without_echoes,
 )
@@ -307,8 +306,7 @@ class TcuService:
 
     def _log(self, frame: can.Message, now_s: float, *, sent: bool) -> None:
         assert self.log is not None
-        time_s = log_time_s(frame, now_s, lockstep=self.port is not None, sent=sent)
-        self.log.write(stamped(frame, time_s, sent=sent))
+        self.log.write(logged(frame, now_s, lockstep=self.port is not None, sent=sent))
 
     def start(self) -> None:
         """Announce this node to its lockstep peers (no-op in real time)."""
