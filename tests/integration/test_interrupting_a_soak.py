@@ -26,6 +26,38 @@ def soak_command(results: Path) -> list[str]:
     return [TCU, "soak", "--shifts", "400", "--workers", "2", "--results", str(results)]
 
 
+def experiment_command(results: Path) -> list[str]:
+    # 40 points (a few seconds on 2 cores), so the signal lands mid-sweep, not as it ends
+    forces = ",".join(str(force_n) for force_n in range(100, 300, 5))
+    command = [PLANT_SIM, "experiment", "force", "--values", forces, "--workers", "2"]
+    return [*command, "--results", str(results)]
+
+
+def ctrl_c_on_a_terminal(command: list[str], results: Path, episodes: int = 1) -> tuple[int, str]:
+    """Run ``command`` on a pseudo-terminal, press Ctrl-C once ``episodes`` records are kept;
+    its exit status and what the terminal showed."""
+    pid, fd = pty.fork()
+    if pid == 0:  # the child: the command on the pseudo-terminal
+        os.execv(command[0], command)
+    try:
+        wait_for_episodes(results, episodes)
+        os.write(fd, b"\x03")  # Ctrl-C: SIGINT to the terminal's foreground group
+        output = b""
+        deadline = time.monotonic() + EXIT_LIMIT_S
+        while time.monotonic() < deadline:
+            try:
+                chunk = os.read(fd, 4096)
+            except OSError:
+                break
+            if not chunk:
+                break
+            output += chunk
+        _, status = os.waitpid(pid, 0)
+    finally:
+        os.close(fd)
+    return os.waitstatus_to_exitcode(status), output.decode(errors="replace")
+
+
 def wait_for_episodes(results: Path, count: int = 1) -> None:
     deadline = time.monotonic() + STARTUP_LIMIT_S
     while not (results.exists() and results.read_text().count("\n") >= count):
@@ -78,12 +110,8 @@ def test_sigterm_stops_every_worker_and_keeps_what_finished(tmp_path: Path) -> N
 
 def test_sigterm_stops_a_parallel_experiment_and_says_what_it_kept(tmp_path: Path) -> None:
     results = tmp_path / "force.jsonl"
-    # 40 points (a few seconds on 2 cores), so the signal lands mid-sweep, not as it ends
-    forces = ",".join(str(force_n) for force_n in range(100, 300, 5))
-    command = [PLANT_SIM, "experiment", "force", "--values", forces, "--workers", "2"]
-    command += ["--results", str(results)]
     process = subprocess.Popen(
-        command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+        experiment_command(results), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
     )
     wait_for_episodes(results)
     process.send_signal(signal.SIGTERM)
@@ -104,29 +132,10 @@ def test_ctrl_c_on_a_terminal_stops_the_soak_and_the_same_command_resumes(
     tmp_path: Path,
 ) -> None:
     results = tmp_path / "tty.jsonl"
-    pid, fd = pty.fork()
-    if pid == 0:  # the child: the soak on the pseudo-terminal
-        os.execv(TCU, soak_command(results))
-    try:
-        wait_for_episodes(results, 3)
-        os.write(fd, b"\x03")  # Ctrl-C: SIGINT to the terminal's foreground group
-        output = b""
-        deadline = time.monotonic() + EXIT_LIMIT_S
-        while time.monotonic() < deadline:
-            try:
-                chunk = os.read(fd, 4096)
-            except OSError:
-                break
-            if not chunk:
-                break
-            output += chunk
-        _, status = os.waitpid(pid, 0)
-    finally:
-        os.close(fd)
-    assert os.waitstatus_to_exitcode(status) == 130
+    status, text = ctrl_c_on_a_terminal(soak_command(results), results, episodes=3)
+    assert status == 130
     assert_all_gone(str(results))
     kept = kept_episodes(results)
-    text = output.decode(errors="replace")
     assert f"interrupted: {kept} episodes kept in {results}" in text
     assert "Traceback" not in text
     # the same command, cut short to one episode more: what was kept is taken, not run again
@@ -148,31 +157,10 @@ def test_ctrl_c_on_a_terminal_stops_a_parallel_experiment_and_says_what_it_kept(
     tmp_path: Path,
 ) -> None:
     results = tmp_path / "tty-force.jsonl"
-    forces = ",".join(str(force_n) for force_n in range(100, 300, 5))
-    command = [PLANT_SIM, "experiment", "force", "--values", forces, "--workers", "2"]
-    pid, fd = pty.fork()
-    if pid == 0:  # the child: the sweep on the pseudo-terminal
-        os.execv(PLANT_SIM, [*command, "--results", str(results)])
-    try:
-        wait_for_episodes(results)
-        os.write(fd, b"\x03")  # Ctrl-C: SIGINT to the terminal's foreground group
-        output = b""
-        deadline = time.monotonic() + EXIT_LIMIT_S
-        while time.monotonic() < deadline:
-            try:
-                chunk = os.read(fd, 4096)
-            except OSError:
-                break
-            if not chunk:
-                break
-            output += chunk
-        _, status = os.waitpid(pid, 0)
-    finally:
-        os.close(fd)
-    text = output.decode(errors="replace")
-    if os.waitstatus_to_exitcode(status) == 0:
+    status, text = ctrl_c_on_a_terminal(experiment_command(results), results)
+    if status == 0:
         pytest.skip("the sweep finished before the signal")  # a fast machine: nothing to see
-    assert os.waitstatus_to_exitcode(status) == 130, text
+    assert status == 130, text
     assert_all_gone(str(results))
     assert f"interrupted: {kept_episodes(results)} points kept in {results}" in text
     assert "Traceback" not in text

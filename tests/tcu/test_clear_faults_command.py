@@ -4,11 +4,11 @@ latched code went."""
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Iterator
 
 import can
 import pytest
+from tcu_status_stand_in import tcu_reporting
 
 from can_io.codec import Codec
 from tcu.cli import main as tcu_main
@@ -19,19 +19,8 @@ CHANNEL = "clear_faults_command_test"
 
 
 def _tcu_reporting(states: list[tuple[float, FaultCode]]) -> threading.Thread:
-    """A stand-in TCU on the virtual bus: TCU_Status every 10 ms, each code from its time."""
-
-    def send() -> None:
-        codec = Codec()
-        with can.Bus(interface="virtual", channel=CHANNEL, receive_own_messages=False) as bus:
-            start = time.monotonic()
-            while (elapsed := time.monotonic() - start) < 1.0:
-                fault = [s for s in states if s[0] <= elapsed][-1][1]
-                values = {"CurrentGear": 1, "ShiftPhase": ShiftPhase.IN_GEAR, "FaultCode": fault}
-                bus.send(codec.encode("TCU_Status", values))
-                time.sleep(0.01)
-
-    return threading.Thread(target=send, daemon=True)
+    """In gear 1, each fault code from its time."""
+    return tcu_reporting(CHANNEL, [(t, 1, ShiftPhase.IN_GEAR, code) for t, code in states])
 
 
 @pytest.fixture

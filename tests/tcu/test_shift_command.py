@@ -4,11 +4,11 @@ settle, not for the first gear report."""
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Iterator
 
 import can
 import pytest
+from tcu_status_stand_in import tcu_reporting
 
 from can_io.codec import Codec
 from tcu.cli import main as tcu_main
@@ -19,23 +19,7 @@ CHANNEL = "shift_command_test"
 
 
 def _tcu_reporting(states: list[tuple[float, int, ShiftPhase, FaultCode]]) -> threading.Thread:
-    """A stand-in TCU on the virtual bus: TCU_Status every 10 ms, each state from its time."""
-
-    def send() -> None:
-        codec = Codec()
-        with can.Bus(interface="virtual", channel=CHANNEL, receive_own_messages=False) as bus:
-            start = time.monotonic()
-            while (elapsed := time.monotonic() - start) < 1.0:
-                _, gear, phase, fault = [s for s in states if s[0] <= elapsed][-1]
-                bus.send(
-                    codec.encode(
-                        "TCU_Status",
-                        {"CurrentGear": gear, "ShiftPhase": phase, "FaultCode": fault},
-                    )
-                )
-                time.sleep(0.01)
-
-    return threading.Thread(target=send, daemon=True)
+    return tcu_reporting(CHANNEL, states)
 
 
 @pytest.fixture
