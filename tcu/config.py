@@ -243,13 +243,15 @@ class SpeedSyncConfig(_Section):
     abort to the old gear takes anything between zero and the target, widened by the tolerance
     (the EM may be what failed; that gear is about synchronous already, and a butt there is
     resolved in ENGAGE).
-    ``mode = "torque"``: the TCU's PI on dw - target requests a torque; ``mode = "speed"``: the
+    ``mode = "torque"``: the TCU's PI on dw - target requests a torque; ``mode =
+    "time-optimal"``: the motor's whole torque, then a ramp down at ``torque_rate_max_nm_s``
+    that ends at the target (tcu/control/speed_sync.py); ``mode = "speed"``: the
     TCU requests the motor speed i_target * (output shaft + target) and the inverter closes
     the loop.
     """
 
     SECTION: ClassVar[str] = "speed_sync"
-    mode: str = _choice("torque", ("torque", "speed"))
+    mode: str = _choice("torque", ("torque", "time-optimal", "speed"))
     # 45 rpm: the paper's 30 rpm plus margin: the shipped plant's spring synchronizer needs
     # at least ~25 rpm when the sleeve reaches the guide ring and loses some on the way
     residual_rad_s: float = _num(45.0 * RPM_TO_RAD_S, 0.0, 50.0, "rad/s")
@@ -258,13 +260,21 @@ class SpeedSyncConfig(_Section):
     # synchronizer butts below about 25 rpm)
     residual_min_rad_s: float = _num(30.0 * RPM_TO_RAD_S, 0.0, 50.0, "rad/s")
     hold_s: float = _num(0.01, 0.0, 1.0, "s")
-    # time constant of the approach J·i/kp: 16 ms through gear 2, 32 ms through gear 1
+    # PI: time constant of the approach J·i/kp: 16 ms through gear 2, 32 ms through gear 1
     kp_nm_per_rad_s: float = _num(12.0, 0.0, 1e4, "N·m/(rad/s)")
     ki_nm_per_rad: float = _num(60.0, 0.0, 1e5, "N·m/rad")
     # the motor's whole torque (limits.motor_torque_max_nm): nothing but the motor's inertia
     # is on it in neutral, and its inverter cuts it to its power limit at speed
     torque_limit_nm: float = _num(250.0, 0.0, 2000.0, "N·m")
-    # the integral is held while the reported torque falls short of the request by more than
+    # time-optimal: the motor torque's rate limit (N·m/s), up and down: the whole torque in
+    # 10 ms, about the inverter's own response (in neutral no wheel feels it)
+    torque_rate_max_nm_s: float = _num(25000.0, 100.0, 1e6, "N·m/s")
+    # time-optimal: how long after the request the speed shows its effect (the motor speed's
+    # age, up to 5 ms at INV_Status's cycle, the inverter's lag, a cycle); the approach's
+    # proportional end has its crossover at 1/approach_delay_s; at 12 ms the demo's shifts
+    # pass their target by at most 1.7 rad/s and settle in the proportional end
+    approach_delay_s: float = _num(0.012, 0.001, 0.1, "s")
+    # PI: the integral is held while the reported torque falls short of the request by more than
     # this (N·m): the inverter is at its own (power) limit
     torque_shortfall_nm: float = _num(10.0, 0.0, 2000.0, "N·m")
     # ENGAGE, once the sleeve has reached the synchronizer (geometry.first_contact_m) and is

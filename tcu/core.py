@@ -29,7 +29,12 @@ from tcu.control.driveline import (
     lash_damping_torque_nm,
     torque_rate_limit_nm_s,
 )
-from tcu.control.speed_sync import SpeedSyncController, speed_difference_rad_s
+from tcu.control.speed_sync import (
+    SpeedSyncController,
+    SpeedSyncLaw,
+    TimeOptimalSpeedSync,
+    speed_difference_rad_s,
+)
 from tcu.control.strategies import ForceStrategy, make_disengage_strategy, make_strategy
 from tcu.safety.guard import OutputGuard
 from tcu.sequencer.sequencer import Sequencer, Validity, gear_from_position
@@ -63,7 +68,7 @@ def _finite(*values: float) -> bool:
 
 
 class TcuCore:
-    """Sequencer + force strategies + speed-sync PI + torque ramps + output guard."""
+    """Sequencer + force strategies + speed synchronisation + torque shaping + output guard."""
 
     def __init__(self, config: TcuConfig | None = None) -> None:
         self.config = config if config is not None else TcuConfig()
@@ -77,8 +82,12 @@ class TcuCore:
         self.disengage_strategy: ForceStrategy = make_disengage_strategy(
             cfg.strategy.disengage, cfg.strategy, force_limit_n
         )
-        self.speed_sync = SpeedSyncController(cfg.speed_sync)
-        self.speed_sync_torque_mode = cfg.speed_sync.mode == "torque"
+        self.speed_sync: SpeedSyncLaw = (
+            TimeOptimalSpeedSync(cfg.speed_sync, cfg.driveline.motor_side_inertia_kg_m2)
+            if cfg.speed_sync.mode == "time-optimal"
+            else SpeedSyncController(cfg.speed_sync)
+        )
+        self.speed_sync_torque_mode = cfg.speed_sync.mode != "speed"
         self.ratios = {Gear.GEAR_1: cfg.geometry.gear1_ratio, Gear.GEAR_2: cfg.geometry.gear2_ratio}
         self.engaged_position_m = cfg.geometry.sleeve_engaged_position_m
         self.engaged_threshold_m = cfg.geometry.engaged_threshold_m
@@ -287,7 +296,7 @@ class TcuCore:
                         inputs.motor_speed_rad_s, ratio, inputs.output_shaft_speed_rad_s
                     )
                     self.torque_command_nm = self.speed_sync.update(
-                        dw - target_rad_s, dt_s, inputs.motor_torque_nm
+                        dw - target_rad_s, dt_s, inputs.motor_torque_nm, ratio
                     )
                     mode = MotorMode.TORQUE
                 else:

@@ -1,16 +1,34 @@
 """EM active speed synchronisation (paper Section 3.2 step 3, Fig. 8).
 
 Speed difference at the output shaft for target gear n: dw = motor_speed / i_n - output_shaft.
-dw > 0 means the motor turns too fast for gear n, so the torque request is negative:
-T = -(kp·dw + ki·∫dw dt), clamped to ±torque_limit_nm (N·m, rad/s).
+dw > 0 means the motor turns too fast for gear n, so the torque request is negative. Two laws
+request the torque (N·m, rad/s): the time-optimal approach at a limited torque rate (the
+default), and the paper's PI, T = -(kp·dw + ki·∫dw dt) within ±torque_limit_nm.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Protocol
 
 from tcu.config import SpeedSyncConfig
 from tcu.control.pi import PiController
+
+
+class SpeedSyncLaw(Protocol):
+    """What the core asks of a speed-synchronisation law."""
+
+    request_nm: float
+
+    def reset(self) -> None: ...
+
+    def update(
+        self,
+        speed_difference: float,
+        dt_s: float,
+        reported_torque_nm: float = math.nan,
+        ratio: float = 1.0,
+    ) -> float: ...
 
 
 def speed_difference_rad_s(motor_speed_rad_s: float, ratio: float, output_rad_s: float) -> float:
@@ -37,10 +55,14 @@ class SpeedSyncController:
         self.request_nm = 0.0
 
     def update(
-        self, speed_difference: float, dt_s: float, reported_torque_nm: float = math.nan
+        self,
+        speed_difference: float,
+        dt_s: float,
+        reported_torque_nm: float = math.nan,
+        ratio: float = 1.0,
     ) -> float:
         """Torque request in N·m for the measured dw in rad/s; ``reported_torque_nm``: the
-        inverter's reported torque (NaN: unknown, no hold)."""
+        inverter's reported torque (NaN: unknown, no hold); ``ratio`` is not needed here."""
         sense = 1.0 if self.request_nm >= 0.0 else -1.0
         short_nm = sense * (self.request_nm - reported_torque_nm)  # NaN: never held
         integrate = not short_nm > self.shortfall_nm
@@ -48,6 +70,48 @@ class SpeedSyncController:
         return self.request_nm
 
 
-def speed_target_rad_s(output_shaft_rad_s: float, ratio: float) -> float:
-    """Motor speed (rad/s) that makes dw zero for the gear with ``ratio``."""
-    return output_shaft_rad_s * ratio
+class TimeOptimalSpeedSync:
+    """The motor's whole torque until the speed left to take equals what a ramp down to zero
+    removes, then down that ramp: the time-optimal approach of a torque whose rate is limited.
+
+    At the motor, J·de/dt = T. A ramp from torque T down to zero at rate R, begun after a delay
+    t_d (the speed's age, the inverter's lag, a cycle), still takes J·|e| = T·t_d + T²/(2R); so
+    the torque allowed at speed error e is its root, T(e) = -R·t_d + √((R·t_d)² + 2·R·J·|e|),
+    within the torque limit, and the request moves towards it at no more than R. Near the target
+    T(e) is J·|e|/t_d: a proportional loop whose crossover 1/t_d leaves the delay its margin. No
+    integral: the request follows the state, so a torque the inverter cuts at its power limit
+    only delays the ramp down (it begins where T(e) meets the torque delivered).
+    """
+
+    def __init__(self, config: SpeedSyncConfig, motor_side_inertia_kg_m2: float) -> None:
+        self.limit_nm = config.torque_limit_nm
+        self.rate_nm_s = config.torque_rate_max_nm_s
+        self.delay_s = config.approach_delay_s
+        self.inertia_kg_m2 = motor_side_inertia_kg_m2
+        self.request_nm = 0.0
+
+    def reset(self) -> None:
+        """Start from zero torque: the EM torque is zero when synchronisation begins."""
+        self.request_nm = 0.0
+
+    def allowed_torque_nm(self, motor_speed_error_rad_s: float) -> float:
+        """The largest torque (N·m) from which the delayed ramp down ends at the target."""
+        rate_delay_nm = self.rate_nm_s * self.delay_s
+        taken_nm2 = 2.0 * self.rate_nm_s * self.inertia_kg_m2 * abs(motor_speed_error_rad_s)
+        root_nm = math.sqrt(rate_delay_nm * rate_delay_nm + taken_nm2) - rate_delay_nm
+        return min(self.limit_nm, root_nm)
+
+    def update(
+        self,
+        speed_difference: float,
+        dt_s: float,
+        reported_torque_nm: float = math.nan,
+        ratio: float = 1.0,
+    ) -> float:
+        """Torque request in N·m for dw less its target in rad/s at the output shaft, through
+        the target gear's ``ratio`` (the motor turns ``ratio`` times the speed difference)."""
+        motor_error_rad_s = speed_difference * ratio
+        goal_nm = -math.copysign(self.allowed_torque_nm(motor_error_rad_s), motor_error_rad_s)
+        step_nm = self.rate_nm_s * dt_s
+        self.request_nm = max(self.request_nm - step_nm, min(self.request_nm + step_nm, goal_nm))
+        return self.request_nm

@@ -52,7 +52,7 @@ def started(config: TcuConfig | None = None, **plant: object) -> tuple[TcuCore, 
     return core, toy
 
 
-@pytest.mark.parametrize("mode", ["torque", "speed"])
+@pytest.mark.parametrize("mode", ["torque", "time-optimal", "speed"])
 @pytest.mark.parametrize("strategy", ["constant", "pi-position", "dual-pi", "fuzzy-dual-pi"])
 def test_upshift_and_downshift(strategy: str, mode: str) -> None:
     config = TcuConfig(
@@ -66,7 +66,7 @@ def test_upshift_and_downshift(strategy: str, mode: str) -> None:
     assert up[-1].shift_count == 1 and up[-1].fault_code is FaultCode.NONE
     assert up[-1].motor_torque_request_nm == pytest.approx(toy.driver_demand_nm)
     sync = [o for o in up if o.phase is P.SPEED_SYNC]
-    expected_mode = MotorMode.TORQUE if mode == "torque" else MotorMode.SPEED
+    expected_mode = MotorMode.SPEED if mode == "speed" else MotorMode.TORQUE
     assert all(o.motor_mode is expected_mode for o in sync)
     assist_max_nm = config.speed_sync.engage_torque_max_nm
     engage = [o for o in up if o.phase is P.ENGAGE]

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import itertools
+import math
+
 import pytest
 
 from tcu.config import SpeedSyncConfig, StrategyConfig
 from tcu.control.pi import PiController
-from tcu.control.speed_sync import SpeedSyncController
+from tcu.control.speed_sync import SpeedSyncController, TimeOptimalSpeedSync
 from tcu.control.strategies import (
     STRATEGIES,
     ConstantForce,
@@ -186,3 +189,69 @@ def test_speed_sync_holds_its_integral_while_the_inverter_delivers_less_than_req
     unknown = SpeedSyncController(config)
     unknown.update(20.0, 0.001)
     assert unknown.pi.integral == pytest.approx(20.0 * 0.001)
+
+
+TIME_OPTIMAL = SpeedSyncConfig(mode="time-optimal")
+MOTOR_SIDE_KG_M2 = 0.162
+
+
+def test_time_optimal_sync_asks_the_whole_torque_against_a_large_difference_at_its_rate() -> None:
+    law = TimeOptimalSpeedSync(TIME_OPTIMAL, MOTOR_SIDE_KG_M2)
+    step_nm = TIME_OPTIMAL.torque_rate_max_nm_s * 0.001
+    requests = [law.update(100.0, 0.001, ratio=1.2) for _ in range(20)]
+    assert requests[0] == pytest.approx(-step_nm)
+    assert all(abs(b - a) <= step_nm + 1e-9 for a, b in itertools.pairwise(requests))
+    assert requests[-1] == -TIME_OPTIMAL.torque_limit_nm
+    law.reset()
+    assert law.update(-100.0, 0.001, ratio=2.4) == pytest.approx(step_nm)
+
+
+def test_time_optimal_sync_is_proportional_near_its_target() -> None:
+    law = TimeOptimalSpeedSync(TIME_OPTIMAL, MOTOR_SIDE_KG_M2)
+    error_rad_s = 0.01
+    allowed_nm = law.allowed_torque_nm(error_rad_s * 2.4)
+    gain = MOTOR_SIDE_KG_M2 * 2.4 / TIME_OPTIMAL.approach_delay_s
+    assert allowed_nm == pytest.approx(gain * error_rad_s, rel=1e-3)
+
+
+def _synchronise(config: SpeedSyncConfig, ratio: float, delay_s: float) -> tuple[float, float]:
+    """Seconds until dw (rad/s at the output) stays within 0.5 of zero, and its largest excursion
+    past zero, on the motor's inertia behind a pure delay of ``delay_s``."""
+    law: SpeedSyncController | TimeOptimalSpeedSync = (
+        TimeOptimalSpeedSync(config, MOTOR_SIDE_KG_M2)
+        if config.mode == "time-optimal"
+        else SpeedSyncController(config)
+    )
+    dt_s = 0.001
+    lag = [0.0] * round(delay_s / dt_s)
+    dw_rad_s, past_rad_s, settled_s = 120.0, 0.0, math.nan
+    for tick in range(1000):
+        lag.append(law.update(dw_rad_s, dt_s, ratio=ratio))
+        dw_rad_s += lag.pop(0) / (MOTOR_SIDE_KG_M2 * ratio) * dt_s
+        past_rad_s = max(past_rad_s, -dw_rad_s)
+        if abs(dw_rad_s) > 0.5:
+            settled_s = math.nan
+        elif math.isnan(settled_s):
+            settled_s = (tick + 1) * dt_s
+    return settled_s, past_rad_s
+
+
+def test_time_optimal_sync_comes_to_its_target_sooner_than_the_pi_without_passing_it() -> None:
+    for ratio in (1.2, 2.4):
+        optimal_s, past_rad_s = _synchronise(TIME_OPTIMAL, ratio, delay_s=0.006)
+        pi_s, _ = _synchronise(SpeedSyncConfig(), ratio, delay_s=0.006)
+        # the whole torque for all of it is the bound no law beats
+        bound_s = 120.0 * ratio * MOTOR_SIDE_KG_M2 / TIME_OPTIMAL.torque_limit_nm
+        assert bound_s < optimal_s < pi_s, ratio
+        assert optimal_s < bound_s + 0.04, ratio
+        assert past_rad_s < 0.5, ratio
+
+
+def test_the_core_doc_states_the_time_optimal_calibration() -> None:
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "tcu-core.md").read_text()
+    rate = f"{TIME_OPTIMAL.torque_rate_max_nm_s:,.0f}".replace(",", " ")
+    assert f"`speed_sync.torque_rate_max_nm_s` ({rate} N·m/s" in " ".join(doc.split())
+    delay_ms = f"{TIME_OPTIMAL.approach_delay_s * 1e3:g} ms"
+    assert f"`speed_sync.approach_delay_s` ({delay_ms})" in " ".join(doc.split())
