@@ -24,13 +24,6 @@ from tcu.cli import UserError
 from tcu.commands.common import late_run_note
 from tcu.config import STRATEGY_NAMES, TcuConfigError, load_config
 
-NAME = "demo"
-HELP = (
-    "run a 1->2 upshift (or --downshift): TCU and simulated plant in one process on "
-    "python-can's virtual bus, lockstep by default; prints phases and shift KPIs"
-)
-
-
 # a tip-in or tip-out steps the driver's torque at this time; the run then lasts this long
 TIP_AT_S = 0.5
 TIP_DURATION_S = 2.0

@@ -29,13 +29,6 @@ from plant_sim.params import ParameterError, PlantParams, load_params, with_over
 from tcu.cli import UserError
 from tcu.config import TcuConfig, TcuConfigError, load_config
 
-NAME = "shift-grid"
-HELP = (
-    "run shifts over a grid of operating points (direction, vehicle speed, driver torque, "
-    "synchronizer) offline in parallel; prints whole-shift jerk, t_p, request -> IN_GEAR "
-    "and shuffle per point"
-)
-
 SPEEDS_M_S = (5.0, 10.0, 15.0)
 TRADEOFF_SPEED_M_S = 10.0
 TORQUES_NM = (20.0, 60.0, 100.0)

@@ -30,13 +30,6 @@ from plant_sim.sweep_store import ResultStore, StoreError
 from tcu.cli import UserError
 from tcu.config import STRATEGY_NAMES, TcuConfigError, load_config
 
-NAME = "soak"
-HELP = (
-    "run many healthy shifts in a row (random operating points, request times and tooth "
-    "phases, both synchronizers) on the bus-free path and report every one that does not "
-    "complete"
-)
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.epilog = (

@@ -65,12 +65,6 @@ from plant_sim.runner import Range, run_missing
 from plant_sim.sweep_store import ResultStore, StoreError, code_fingerprint
 from tcu.config import STRATEGY_NAMES, TcuConfig, TcuConfigError, config_from_mapping, load_config
 
-NAME = "tune"
-HELP = (
-    "tune a shift-force strategy of the TCU over a distribution of conditions "
-    "(differential evolution); writes a TCU calibration TOML"
-)
-
 
 def _log_range(lo: float, hi: float, log: bool = True) -> Range:
     """A searched gain's range, log-scaled unless ``log=False``."""

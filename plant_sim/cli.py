@@ -1,80 +1,52 @@
-"""The ``plant-sim`` command line: one subcommand per module in :mod:`plant_sim.commands`.
+"""The plant's own commands: its experiments, its calibration and the plant as CAN nodes.
 
-Each command module exposes ``NAME``, ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``.
-Errors the user can fix (bad config, missing bus) are printed as one line and exit with status 2.
+Every one needs the simulator (the ``sim`` extra) and says so in one line where it is missing
+(can_io/command_line.py). The installed ``plant-sim`` command adds the ones that need the TCU
+as well (Table 10's controllers, ``tune``) from the layer above (cosim/cli.py); ``main`` here
+runs the plant's alone.
 """
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import os
-import signal
 import sys
 from collections.abc import Sequence
 
-# Modules listed here are loaded lazily so that `tcu --help` stays fast.
-COMMAND_MODULES: tuple[str, ...] = (
-    "plant_sim.commands.experiment",
-    "plant_sim.commands.calibrate",
-    "plant_sim.commands.run",
-    # needs the TCU's strategy code as well: lives in the co-simulation harness
-    "cosim.tune",
+from can_io.command_line import Command, UserError, run_command_line
+
+__all__ = ["COMMANDS", "UserError", "main"]
+
+DESCRIPTION = (
+    "Simulated EV powertrain and two-speed AMT (spring-based or cone synchronizer): offline "
+    "experiments, calibration, tuning of the TCU's shift-force strategies, and the plant as "
+    "CAN nodes."
+)
+
+COMMANDS: tuple[Command, ...] = (
+    Command(
+        "experiment",
+        "plant_sim.commands.experiment",
+        "run an offline experiment of the plant: compare, stiffness, speed-diff, inertia, force "
+        "(Tables 2-6)",
+        simulator=True,
+    ),
+    Command(
+        "calibrate",
+        "plant_sim.commands.calibrate",
+        "fit free plant parameters (scipy.optimize) to a table of measured shift results",
+        simulator=True,
+    ),
+    Command(
+        "run",
+        "plant_sim.commands.run",
+        "run the simulated plant as the SAC, INV, TSM and VCU nodes of the DBC on the configured "
+        "bus(es), until SIGINT/SIGTERM or --duration; prints the shift KPIs at the end",
+        simulator=True,
+    ),
 )
 
 
-class UserError(Exception):
-    """An error caused by input the user controls; printed without a traceback."""
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="plant-sim",
-        description="Simulated EV powertrain and two-speed AMT (spring-based or cone "
-        "synchronizer): offline experiments, calibration, tuning of the TCU's shift-force "
-        "strategies, and the plant as CAN nodes.",
-    )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for module_name in COMMAND_MODULES:
-        module = importlib.import_module(module_name)
-        command = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
-        module.add_arguments(command)
-        command.set_defaults(_run=module.run)
-    return parser
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where the program is: it ends as after Ctrl-C (worker processes
-    stopped, results kept), with status 143."""
-
-
-def _terminate(_signum: int, _frame: object) -> None:
-    raise Terminated
-
-
 def main(argv: Sequence[str] | None = None) -> int:
-    try:
-        # the commands' modules load here, numba and the plant among them: seconds on a
-        # cold start, so a Ctrl-C may well land in it
-        parser = build_parser()
-    except KeyboardInterrupt:
-        return 130
-    args = parser.parse_args(argv)
-    previous = signal.signal(signal.SIGTERM, _terminate)
-    try:
-        return int(args._run(args))
-    except UserError as exc:
-        print(f"plant-sim {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except Terminated:
-        return 143
-    except KeyboardInterrupt:
-        return 130
-    except BrokenPipeError:  # e.g. `| head`: the reader left; say nothing more
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    return run_command_line("plant-sim", DESCRIPTION, COMMANDS, argv)
 
 
 if __name__ == "__main__":

@@ -1,81 +1,53 @@
-"""The ``tcu`` command line: one subcommand per module in :mod:`tcu.commands`.
+"""The TCU's own commands: the service and the tools that talk to it over CAN.
 
-Each command module exposes ``NAME``, ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``.
-Errors the user can fix (bad config, missing bus) are printed as one line and exit with status 2.
+They load nothing of the simulator. The installed ``tcu`` command adds the co-simulation's
+(``demo``, ``soak``, ``shift-grid``) from the layer above (cosim/cli.py); ``main`` here runs
+the TCU's alone.
 """
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import os
-import signal
 import sys
 from collections.abc import Sequence
 
-# Modules listed here are loaded lazily so that `tcu --help` stays fast.
-COMMAND_MODULES: tuple[str, ...] = (
-    "tcu.commands.run",
-    "tcu.commands.shift",
-    "tcu.commands.clear_faults",
-    "cosim.demo",  # needs the plant as well: lives in the co-simulation harness
-    "cosim.soak_command",
-    "cosim.shift_grid",
-    "tcu.commands.busload",
+from can_io.command_line import Command, UserError, run_command_line
+
+__all__ = ["COMMANDS", "UserError", "main"]
+
+DESCRIPTION = (
+    "Transmission control unit for a two-speed EV AMT with a spring-based synchronizer. "
+    "Talks to the vehicle only over CAN (dbc/)."
+)
+
+COMMANDS: tuple[Command, ...] = (
+    Command(
+        "run",
+        "tcu.commands.run",
+        "run the TCU service: CAN RX supervision, shift sequencer, controllers, output guard "
+        "and cyclic TX on the configured bus(es), until SIGINT/SIGTERM or --duration",
+    ),
+    Command(
+        "shift",
+        "tcu.commands.shift",
+        "request gear 1 or 2 from a running TCU by sending one TESTER_ShiftRequest frame "
+        "(same as: cansend vcan0 300#02)",
+    ),
+    Command(
+        "clear-faults",
+        "tcu.commands.clear_faults",
+        "clear a running TCU's latched fault code by sending one TESTER_ClearFaults frame "
+        "(same as: cansend vcan0 301#01); honoured only with no shift in progress",
+    ),
+    Command(
+        "busload",
+        "tcu.commands.busload",
+        "print each CAN message's bus load and the total (worst-case bit stuffing)",
+    ),
 )
 
 
-class UserError(Exception):
-    """An error caused by input the user controls; printed without a traceback."""
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="tcu",
-        description="Transmission control unit for a two-speed EV AMT with a spring-based "
-        "synchronizer. Talks to the vehicle only over CAN (dbc/).",
-    )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for module_name in COMMAND_MODULES:
-        module = importlib.import_module(module_name)
-        command = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
-        module.add_arguments(command)
-        command.set_defaults(_run=module.run)
-    return parser
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where the program is: it ends as after Ctrl-C (worker processes
-    stopped, results kept), with status 143."""
-
-
-def _terminate(_signum: int, _frame: object) -> None:
-    raise Terminated
-
-
 def main(argv: Sequence[str] | None = None) -> int:
-    try:
-        # the commands' modules load here, numba and the plant among them: seconds on a
-        # cold start, so a Ctrl-C may well land in it
-        parser = build_parser()
-    except KeyboardInterrupt:
-        return 130
-    args = parser.parse_args(argv)
-    previous = signal.signal(signal.SIGTERM, _terminate)
-    try:
-        return int(args._run(args))
-    except UserError as exc:
-        print(f"tcu {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except Terminated:
-        return 143
-    except KeyboardInterrupt:
-        return 130
-    except BrokenPipeError:  # e.g. `| head`: the reader left; say nothing more
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    return run_command_line("tcu", DESCRIPTION, COMMANDS, argv)
 
 
 if __name__ == "__main__":

@@ -6,11 +6,14 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
 import sysconfig
+import tomllib
 import zipfile
+from importlib import metadata
 from pathlib import Path
 
 import pytest
@@ -22,9 +25,9 @@ RUN_LIMIT_S = 300.0
 
 
 @pytest.fixture(scope="module")
-def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A fresh environment holding the project's wheel; its dependencies come from this one."""
-    root = tmp_path_factory.mktemp("installed")
+def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The project's wheel."""
+    root = tmp_path_factory.mktemp("wheel")
     # built from a copy: the build writes build/ and *.egg-info beside the sources, and the
     # checkout may be read-only
     source = root / "source"
@@ -53,7 +56,13 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
         timeout=BUILD_LIMIT_S,
         cwd=root,
     )
-    (wheel,) = wheels.glob("*.whl")
+    (built,) = wheels.glob("*.whl")
+    return built
+
+
+def _environment(root: Path, wheel: Path, dependencies: Path) -> Path:
+    """A fresh environment holding ``wheel``, whose dependencies are those in the directory
+    ``dependencies``."""
     env = root / "env"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", env], check=True)
     purelib = Path(
@@ -70,7 +79,7 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
     )
     # the dependencies only: a .pth line adds a directory without running the .pth files in
     # it, so this environment does not see the editable checkout's import hook
-    (purelib / "dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    (purelib / "dependencies.pth").write_text(f"{dependencies}\n")
     quiet = ("--quiet", "--no-deps", "--no-index")
     subprocess.run(
         [sys.executable, "-m", "pip", "--python", env / "bin" / "python", "install", *quiet, wheel],
@@ -78,6 +87,46 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
         timeout=BUILD_LIMIT_S,
     )
     return env
+
+
+@pytest.fixture(scope="module")
+def installed(wheel: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The wheel with all its extras' dependencies (those of this environment)."""
+    root = tmp_path_factory.mktemp("installed")
+    return _environment(root, wheel, Path(sysconfig.get_paths()["purelib"]))
+
+
+def _required(name: str, seen: set[str]) -> None:
+    """``name`` and every distribution it requires (markers and extras left out)."""
+    key = name.lower().replace("_", "-")
+    if key in seen:
+        return
+    seen.add(key)
+    for requirement in metadata.requires(name) or ():
+        if ";" in requirement:
+            continue  # an extra's or another platform's
+        _required(re.split(r"[<>=!~\[ (]", requirement, maxsplit=1)[0], seen)
+
+
+@pytest.fixture(scope="module")
+def installed_alone(wheel: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The wheel as ``pip install .`` leaves it: its base dependencies only, nothing of the
+    simulator (a directory of links to this environment's copies of those distributions)."""
+    root = tmp_path_factory.mktemp("alone")
+    base = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["dependencies"]
+    needed: set[str] = set()
+    for requirement in base:
+        _required(re.split(r"[<>=!~\[ ]", requirement, maxsplit=1)[0], needed)
+    dependencies = root / "dependencies"
+    dependencies.mkdir()
+    for name in needed:
+        for file in metadata.distribution(name).files or ():
+            top = Path(file).parts[0]
+            source = Path(str(metadata.distribution(name).locate_file(top)))
+            link = dependencies / top
+            if source.exists() and not link.exists() and not top.endswith(".pth"):
+                link.symlink_to(source)
+    return _environment(root, wheel, dependencies)
 
 
 def _run(env: Path, *command: str, cwd: Path) -> subprocess.CompletedProcess[str]:
@@ -92,10 +141,7 @@ def _run(env: Path, *command: str, cwd: Path) -> subprocess.CompletedProcess[str
     )
 
 
-def test_the_wheel_carries_the_contract_the_calibrations_and_the_paper_tables(
-    installed: Path,
-) -> None:
-    (wheel,) = (installed.parent / "wheels").glob("*.whl")
+def test_the_wheel_carries_the_contract_the_calibrations_and_the_paper_tables(wheel: Path) -> None:
     names = set(zipfile.ZipFile(wheel).namelist())
     shipped = [
         path.relative_to(REPO).as_posix()
@@ -116,3 +162,24 @@ def test_the_installed_commands_run_from_another_directory(installed: Path, tmp_
 
     calibrate = _run(installed, "plant-sim", "calibrate", "--report-only", cwd=tmp_path)
     assert calibrate.returncode == 0, calibrate.stderr
+
+
+def test_installed_alone_the_tcu_runs_and_the_simulator_commands_say_what_they_need(
+    installed_alone: Path, tmp_path: Path
+) -> None:
+    absent = _run(installed_alone, "python", "-c", "import numpy", cwd=tmp_path)
+    assert absent.returncode != 0  # the simulator's numerics really are not there
+
+    for command in (("tcu", "--help"), ("tcu", "busload"), ("tcu", "shift", "--help")):
+        done = _run(installed_alone, *command, cwd=tmp_path)
+        assert done.returncode == 0, (command, done.stderr)
+    service = _run(
+        installed_alone, "tcu", "run", "--interface", "virtual", "--duration", "0.3", cwd=tmp_path
+    )
+    assert service.returncode == 0, service.stderr
+
+    for command in (("tcu", "demo"), ("plant-sim", "calibrate", "--report-only")):
+        done = _run(installed_alone, *command, cwd=tmp_path)
+        assert done.returncode == 2, (command, done.stderr)
+        assert done.stderr.count("\n") == 1, done.stderr
+        assert "pip install 'spring-amt-tcu[sim]'" in done.stderr

@@ -1,8 +1,12 @@
-"""The layout's rules: only CAN crosses between TCU and plant (docs/architecture.md)."""
+"""The layout's rules: only CAN crosses between TCU and plant, and neither imports the layer
+above them (docs/architecture.md): not by an import statement, not by name (a dotted module
+path handed to ``importlib``), not through an installed command."""
 
 from __future__ import annotations
 
 import ast
+import re
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -15,7 +19,13 @@ FORBIDDEN = {
 }
 
 
+PACKAGES = ("can_io", "tcu", "plant_sim", "cosim")
+# a string that is nothing but a dotted path into one of the project's packages
+MODULE_PATH = re.compile(rf"^(?:{'|'.join(PACKAGES)})(?:\.\w+)+(?::\w+)?$")
+
+
 def _imports(path: Path) -> set[str]:
+    """What ``path`` imports, by statement or by name."""
     tree = ast.parse(path.read_text(), filename=str(path))
     names: set[str] = set()
     for node in ast.walk(tree):
@@ -23,6 +33,12 @@ def _imports(path: Path) -> set[str]:
             names.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             names.add(node.module)
+        elif (
+            isinstance(node, ast.Constant)
+            and isinstance(node.value, str)
+            and MODULE_PATH.match(node.value)
+        ):
+            names.add(node.value.split(":")[0])
     return names
 
 
@@ -38,5 +54,15 @@ def test_package_does_not_import_the_other_side(package: str) -> None:
 
 def test_the_rule_checker_sees_a_violation(tmp_path: Path) -> None:
     bad = tmp_path / "bad.py"
-    bad.write_text("from plant_sim.plant import Plant\nimport tcu.core\n")
-    assert _imports(bad) == {"plant_sim.plant", "tcu.core"}
+    bad.write_text(
+        "import importlib\nfrom plant_sim.plant import Plant\nimport tcu.core\n"
+        "demo = importlib.import_module('cosim.demo')\nNOTE = 'see cosim.demo for the demo'\n"
+    )
+    assert _imports(bad) == {"importlib", "plant_sim.plant", "tcu.core", "cosim.demo"}
+
+
+def test_the_installed_commands_enter_where_every_command_may_be_named() -> None:
+    scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+    # each command module the entry names is checked above; the entry itself may name both
+    # sides only from the layer above them
+    assert {target.split(".")[0] for target in scripts.values()} == {"cosim"}

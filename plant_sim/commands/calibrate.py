@@ -9,9 +9,6 @@ from pathlib import Path
 from plant_sim.cli import UserError
 from plant_sim.cluster import add_scheduler_argument, scheduler_of
 
-NAME = "calibrate"
-HELP = "fit free plant parameters (scipy.optimize) to a table of measured shift results"
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(

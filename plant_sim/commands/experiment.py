@@ -8,24 +8,24 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from plant_sim.cli import UserError
 from plant_sim.cluster import add_scheduler_argument, scheduler_of
 
-NAME = "experiment"
-HELP = (
-    "run an offline experiment: compare, stiffness, speed-diff, inertia, force (Tables 2-6), "
-    "controllers (Table 10, the TCU's shift-force strategies in closed loop)"
-)
-# Table 10 needs the TCU's controller code as well as the plant: it lives in the co-simulation
-# harness and is loaded by name; nothing in plant_sim imports it (docs/architecture.md).
-CONTROLLERS_MODULE = "cosim.controllers"
+if TYPE_CHECKING:
+    from plant_sim.metrics import JerkEvaluation
+    from plant_sim.params import PlantParams
+
+# the paper's Tables 2-6, the plant alone; Table 10 needs the TCU's controllers as well and is
+# added by the layer above both (cosim/experiment_command.py)
+EXPERIMENT_NAMES = ("compare", "stiffness", "speed-diff", "inertia", "force")
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "name", choices=("compare", "stiffness", "speed-diff", "inertia", "force", "controllers")
-    )
+def add_arguments(
+    parser: argparse.ArgumentParser, names: tuple[str, ...] = EXPERIMENT_NAMES
+) -> None:
+    parser.add_argument("name", choices=names)
     parser.add_argument(
         "--params",
         type=Path,
@@ -73,21 +73,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--jerk-causal", action="store_true", help="causal filter instead of zero-phase"
     )
     parser.add_argument(
-        "--tcu-config",
-        type=Path,
-        default=None,
-        metavar="FILE",
-        help="controllers only: TCU calibration TOML with the strategies' gains "
-        "(default: tcu/data/tcu_default.toml, Table 9)",
-    )
-    parser.add_argument(
-        "--fit-saturations",
-        action="store_true",
-        help="controllers only: fit the two limits Table 9 does not print (the PI position "
-        "loop's force limit, the dual loops' allowable sleeve velocity) to the paper's W "
-        "ratios, report them, and run the table with them",
-    )
-    parser.add_argument(
         "--phase-band",
         type=int,
         default=None,
@@ -99,37 +84,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true")
 
 
-def run(args: argparse.Namespace) -> int:
-    if args.name == "controllers":
-        given = [
-            flag
-            for flag, value in (
-                ("--values", args.values),
-                ("--results", args.results),
-                ("--scheduler", args.scheduler),
-                ("--workers", args.workers),
-                ("--phase-band", args.phase_band),
-            )
-            if value is not None
-        ]
-        if given:
-            raise UserError(f"{', '.join(given)} does not apply to the controllers experiment")
-    elif args.tcu_config is not None:
-        raise UserError("--tcu-config applies only to the controllers experiment")
-    elif args.fit_saturations:
-        raise UserError("--fit-saturations applies only to the controllers experiment")
-    from plant_sim.cluster import ClusterError
-    from plant_sim.experiments import (
-        SWEEPS,
-        format_table,
-        phase_fractions,
-        point_count,
-        run_sweep,
-        write_outputs,
-    )
+def experiment_inputs(args: argparse.Namespace) -> tuple[PlantParams, JerkEvaluation]:
+    """The plant parameters and the jerk evaluation ``args`` ask for, checked."""
     from plant_sim.metrics import JerkEvaluation
     from plant_sim.params import ParameterError, load_params
-    from plant_sim.sweep_store import ResultStore, StoreError
 
     try:
         params = load_params(args.params)
@@ -141,11 +99,23 @@ def run(args: argparse.Namespace) -> int:
         )
     except ValueError as exc:
         raise UserError(f"jerk evaluation: {exc}") from None
-    if args.name == "controllers":
-        import importlib
+    return params, jerk
 
-        experiment = importlib.import_module(CONTROLLERS_MODULE)
-        return int(experiment.run_experiment(args, params, jerk))
+
+def run(args: argparse.Namespace) -> int:
+    from plant_sim.cluster import ClusterError
+    from plant_sim.experiments import (
+        SWEEPS,
+        format_table,
+        phase_fractions,
+        point_count,
+        run_sweep,
+        write_outputs,
+    )
+    from plant_sim.params import ParameterError
+    from plant_sim.sweep_store import ResultStore, StoreError
+
+    params, jerk = experiment_inputs(args)
     values = None
     if args.values:
         try:

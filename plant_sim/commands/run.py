@@ -24,12 +24,6 @@ from plant_sim.service import (
     with_bus_overrides,
 )
 
-NAME = "run"
-HELP = (
-    "run the simulated plant as the SAC, INV, TSM and VCU nodes of the DBC on the configured "
-    "bus(es), until SIGINT/SIGTERM or --duration; prints the shift KPIs at the end"
-)
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(

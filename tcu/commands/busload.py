@@ -9,9 +9,6 @@ from can_io import DEFAULT_BITRATE_BIT_S, DEFAULT_DBC_PATH, Codec, ContractError
 from can_io.busload import BUSLOAD_LIMIT_FRACTION
 from tcu.cli import UserError
 
-NAME = "busload"
-HELP = "Print each CAN message's bus load and the total (worst-case bit stuffing)."
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(

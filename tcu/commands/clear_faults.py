@@ -16,12 +16,6 @@ from tcu.commands.common import add_bus_options, open_tester_bus, send_tester_fr
 from tcu.sequencer.sequencer import TRANSIENT_CODES
 from tcu.types import FaultCode
 
-NAME = "clear-faults"
-HELP = (
-    "clear a running TCU's latched fault code by sending one TESTER_ClearFaults frame "
-    "(same as: cansend vcan0 301#01); honoured only with no shift in progress"
-)
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_bus_options(parser)

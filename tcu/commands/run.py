@@ -23,12 +23,6 @@ from tcu.service import (
 )
 from tcu.types import ShiftPhase
 
-NAME = "run"
-HELP = (
-    "run the TCU service: CAN RX supervision, shift sequencer, controllers, output guard "
-    "and cyclic TX on the configured bus(es), until SIGINT/SIGTERM or --duration"
-)
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_bus_options(parser)

@@ -13,16 +13,11 @@ from can_io.codec import Codec
 from tcu.commands.common import add_bus_options, open_tester_bus, send_tester_frame
 from tcu.types import FaultCode, ShiftPhase
 
-NAME = "shift"
 # after the first report of the gear: how long IN_GEAR must hold without a fault code for the
 # shift to count as done (a fault found just after engagement shows within a few frames)
 SETTLE_S = 0.2
 # a clipped command is reported, not latched: it does not undo a shift
 HARMLESS_CODES = (FaultCode.NONE, FaultCode.GUARD_LIMITED)
-HELP = (
-    "request gear 1 or 2 from a running TCU by sending one TESTER_ShiftRequest frame "
-    "(same as: cansend vcan0 300#02)"
-)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -7,8 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from plant_sim.cli import main as plant_sim_main
-from tcu.cli import main as tcu_main
+from cosim.cli import plant_sim_main, tcu_main
 
 COMMANDS = [
     (tcu_main, ["demo", "--config", "{f}"]),

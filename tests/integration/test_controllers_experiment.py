@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cosim import controllers as ctl
-from plant_sim.cli import main as plant_sim_main
+from cosim.cli import plant_sim_main
 from plant_sim.driver import run_engagement
 from plant_sim.params import load_params
 from tcu.config import TcuConfig

@@ -1,4 +1,4 @@
-"""Ctrl-C while a command is still loading ends it quietly with status 130."""
+"""Ctrl-C while a command's module is still loading ends it quietly with status 130."""
 
 from __future__ import annotations
 
@@ -6,20 +6,23 @@ import importlib
 
 import pytest
 
-import plant_sim.cli
-import tcu.cli
+import cosim.cli
 
 
-@pytest.mark.parametrize("cli", [tcu.cli, plant_sim.cli], ids=["tcu", "plant-sim"])
-def test_ctrl_c_while_the_commands_load_ends_with_130_and_no_traceback(
-    cli, monkeypatch: pytest.MonkeyPatch, capsys
+@pytest.mark.parametrize(
+    ("main", "command"),
+    [(cosim.cli.tcu_main, "demo"), (cosim.cli.plant_sim_main, "experiment")],
+    ids=["tcu", "plant-sim"],
+)
+def test_ctrl_c_while_the_command_loads_ends_with_130_and_no_traceback(
+    main, command: str, monkeypatch: pytest.MonkeyPatch, capsys
 ) -> None:
     def interrupted(name: str) -> object:
         raise KeyboardInterrupt
 
     monkeypatch.setattr(importlib, "import_module", interrupted)
     try:
-        code = cli.main(["--help"])
+        code = main([command, "--help"])
     except KeyboardInterrupt:
         pytest.fail("the Ctrl-C escaped main()")
     assert code == 130

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from cosim import tune
+from cosim.cli import plant_sim_main
 from cosim.offline import run_offline
 from cosim.run import CosimScenario, run_cosim
-from plant_sim.cli import main as plant_sim_main
 from plant_sim.params import load_params
 from plant_sim.sweep_store import ResultStore
 from tcu.config import TcuConfig, TcuConfigError, load_config

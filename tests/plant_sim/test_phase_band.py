@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from cosim.cli import plant_sim_main as main
 from plant_sim.calibration import load_measured
-from plant_sim.cli import main
 from plant_sim.driver import RPM, run_engagement
 from plant_sim.experiments import PHASE_PARAMETER, phase_fractions, run_sweep
 from plant_sim.params import load_params
