@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from can_io.codec import Codec
+from can_io.contract import MotorMode
 from cosim.controller_saturations import (
     FittedSaturations,
     calibration_for,
@@ -42,7 +43,7 @@ from cosim.offline import TICK_S, on_the_bus
 from plant_sim.driver import RPM, metric_config, trace_from_records
 from plant_sim.metrics import JerkEvaluation, ShiftMetrics, ShiftTrace, compute_metrics
 from plant_sim.params import PlantParams, with_overrides
-from plant_sim.plant import MotorMode, Plant, PlantInputs
+from plant_sim.plant import Plant, PlantInputs
 from tcu.config import TcuConfig, TcuConfigError, load_config
 from tcu.control.strategies import make_strategy
 

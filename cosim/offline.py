@@ -22,14 +22,16 @@ from dataclasses import dataclass, replace
 from typing import Any, Protocol, TypeVar
 
 from can_io.codec import Codec
+from can_io.contract import signal_values
 from cosim.run import CosimScenario, with_strategy
 from plant_sim.driver import metric_config
 from plant_sim.metrics import ShiftMetrics, compute_metrics
-from plant_sim.nodes import ShiftEvent, TraceRecorder, driver_torque_at
+from plant_sim.nodes import STATUS_SIGNALS, ShiftEvent, TraceRecorder, driver_torque_at
 from plant_sim.params import PlantParams, load_params
 from plant_sim.plant import Plant, PlantInputs, PlantOutputs
 from tcu.config import TcuConfig
 from tcu.core import TcuCore
+from tcu.node import COMMAND_SIGNALS
 from tcu.types import (
     ActuatorState,
     InverterState,
@@ -44,28 +46,10 @@ _T = TypeVar("_T", PlantOutputs, TcuOutputs)
 _PLANT_MESSAGES = ("SAC_Status", "INV_Status", "TSM_Speeds", "VCU_Request", "VCU_Vehicle")
 _TCU_MESSAGES = ("TCU_ShiftCmd", "TCU_MotorCmd")
 _NO_COMMAND = PlantInputs()  # actuator disabled, motor off: what the plant does before commands
-# the signals each message carries, by the field of PlantOutputs / TcuOutputs they come from
-_PLANT_SIGNALS = {
-    "SAC_Status": {
-        "SleevePosition_m": "sleeve_position_m",
-        "SleeveVelocity_m_s": "sleeve_velocity_m_s",
-        "ShiftForceActual_N": "shift_force_actual_n",
-    },
-    "INV_Status": {"MotorSpeed_rad_s": "motor_speed_rad_s", "MotorTorque_Nm": "motor_torque_nm"},
-    "TSM_Speeds": {"OutputShaftSpeed_rad_s": "output_shaft_speed_rad_s"},
-    "VCU_Request": {},
-    "VCU_Vehicle": {
-        "VehicleSpeed_m_s": "vehicle_speed_m_s",
-        "VehicleAccel_m_s2": "vehicle_accel_m_s2",
-    },
-}
-_TCU_SIGNALS = {
-    "TCU_ShiftCmd": {"ShiftForceRequest_N": "shift_force_request_n"},
-    "TCU_MotorCmd": {
-        "MotorTorqueRequest_Nm": "motor_torque_request_nm",
-        "MotorSpeedRequest_rad_s": "motor_speed_request_rad_s",
-    },
-}
+# the signals each message carries, by the field of PlantOutputs / TcuOutputs they come from:
+# each side's own map (the driver's demand, VCU_Request's one number, comes from the scenario)
+_PLANT_SIGNALS = {**STATUS_SIGNALS, "VCU_Request": {}}
+_TCU_SIGNALS = COMMAND_SIGNALS
 
 
 @dataclass
@@ -92,8 +76,7 @@ def _as_encoded(codec: Codec, message_name: str, fields: dict[str, str], values:
     """``values`` with the fields that ``message_name`` carries as the DBC carries them."""
     if not fields:
         return values
-    sent = {signal: getattr(values, field) for signal, field in fields.items()}
-    received = on_the_bus(codec, message_name, sent)
+    received = on_the_bus(codec, message_name, signal_values(fields, values))
     changes: dict[str, Any] = {field: received[signal] for signal, field in fields.items()}
     return replace(values, **changes)
 

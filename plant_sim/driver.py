@@ -18,10 +18,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from can_io.contract import MotorMode
 from plant_sim import model as m
 from plant_sim.metrics import MetricConfig, ShiftMetrics, ShiftTrace, compute_metrics
 from plant_sim.params import PlantParams
-from plant_sim.plant import MotorMode, Plant, PlantInputs
+from plant_sim.plant import Plant, PlantInputs
 
 TICK_S = 1.0e-3
 RPM = 2.0 * math.pi / 60.0

@@ -37,8 +37,9 @@ from typing import Any
 
 import numpy as np
 
+from can_io.contract import MotorMode
 from can_io.faulty_bus import FrameFault, FrameFaultError
-from plant_sim.plant import MotorMode, Plant, PlantInputs, PlantOutputs
+from plant_sim.plant import Plant, PlantInputs, PlantOutputs
 
 PLANT_FAULT_KINDS = (
     "position_stuck",

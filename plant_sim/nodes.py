@@ -22,21 +22,33 @@ import can
 import numpy as np
 
 from can_io.codec import Codec
+from can_io.contract import ActuatorState, InverterState, MotorMode, signal_values
 from can_io.rx import DEFAULT_TIMEOUT_CYCLES, RxSupervisor
 from can_io.tx import CyclicTx
 from plant_sim.metrics import ShiftTrace
-from plant_sim.plant import MotorMode, Plant, PlantInputs, PlantOutputs
+from plant_sim.plant import Plant, PlantInputs, PlantOutputs
 
 if TYPE_CHECKING:
     from plant_sim.faults import PlantFaultInjector
 
 PLAYABLE_NODES: tuple[str, ...] = ("SAC", "INV", "TSM", "VCU")
+# the signals the plant sends as plain numbers out of PlantOutputs (the states beside them and
+# the driver's request are mapped in the code below)
+STATUS_SIGNALS: dict[str, dict[str, str]] = {
+    "SAC_Status": {
+        "SleevePosition_m": "sleeve_position_m",
+        "SleeveVelocity_m_s": "sleeve_velocity_m_s",
+        "ShiftForceActual_N": "shift_force_actual_n",
+    },
+    "INV_Status": {"MotorSpeed_rad_s": "motor_speed_rad_s", "MotorTorque_Nm": "motor_torque_nm"},
+    "TSM_Speeds": {"OutputShaftSpeed_rad_s": "output_shaft_speed_rad_s"},
+    "VCU_Vehicle": {
+        "VehicleSpeed_m_s": "vehicle_speed_m_s",
+        "VehicleAccel_m_s2": "vehicle_accel_m_s2",
+    },
+}
 COMMAND_MESSAGES = ("TCU_ShiftCmd", "TCU_MotorCmd")
 MONITORED_MESSAGES = ("TCU_Status",)
-
-# SAC_Status.ActuatorState and INV_Status.InverterState values (the DBC value tables)
-ACTUATOR_INIT, ACTUATOR_READY, ACTUATOR_ACTIVE, ACTUATOR_SAFE_STOP = 0, 1, 2, 3
-INVERTER_INIT, INVERTER_READY, INVERTER_TORQUE, INVERTER_SPEED = 0, 1, 2, 3
 
 
 @dataclass(frozen=True)
@@ -135,8 +147,8 @@ class PlantNodes:
         self._inverter_commanded = False
         self.last_outputs = plant.outputs()
         self.last_inputs = PlantInputs()
-        self.actuator_state = ACTUATOR_INIT
-        self.inverter_state = INVERTER_INIT
+        self.actuator_state = ActuatorState.INIT
+        self.inverter_state = InverterState.INIT
         self.safe_stop_events = 0
         self.faults: PlantFaultInjector | None = None
         """Optional fault injection (:mod:`plant_sim.faults`); None: a healthy plant."""
@@ -192,15 +204,17 @@ class PlantNodes:
             shift = self.rx.values("TCU_ShiftCmd")
             enable = bool(shift["ShiftActuatorEnable"])
             force_n = float(shift["ShiftForceRequest_N"]) if enable else 0.0
-            self.actuator_state = ACTUATOR_ACTIVE if enable else ACTUATOR_READY
+            self.actuator_state = ActuatorState.ACTIVE if enable else ActuatorState.READY
         else:
             # the safety contract: no valid command → no force
             enable, force_n = False, 0.0
-            if self._actuator_commanded and self.actuator_state != ACTUATOR_SAFE_STOP:
+            if self._actuator_commanded and self.actuator_state != ActuatorState.SAFE_STOP:
                 self.safe_stop_events += 1
             # INIT until the position sensor is valid (the simulated one is from the first
             # cycle), then READY; SAFE_STOP once commands that came have stopped
-            self.actuator_state = ACTUATOR_SAFE_STOP if self._actuator_commanded else ACTUATOR_READY
+            self.actuator_state = (
+                ActuatorState.SAFE_STOP if self._actuator_commanded else ActuatorState.READY
+            )
         if motor_ok:
             self._inverter_commanded = True
             motor = self.rx.values("TCU_MotorCmd")
@@ -210,13 +224,15 @@ class PlantNodes:
             torque_nm = float(motor["MotorTorqueRequest_Nm"])
             speed_rad_s = float(motor["MotorSpeedRequest_rad_s"])
             self.inverter_state = {
-                MotorMode.OFF: INVERTER_READY,
-                MotorMode.TORQUE: INVERTER_TORQUE,
-                MotorMode.SPEED: INVERTER_SPEED,
+                MotorMode.OFF: InverterState.READY,
+                MotorMode.TORQUE: InverterState.TORQUE,
+                MotorMode.SPEED: InverterState.SPEED,
             }[MotorMode(mode)]
         else:
             mode, torque_nm, speed_rad_s = MotorMode.OFF, 0.0, 0.0
-            self.inverter_state = INVERTER_READY if self._inverter_commanded else INVERTER_INIT
+            self.inverter_state = (
+                InverterState.READY if self._inverter_commanded else InverterState.INIT
+            )
         return PlantInputs(
             shift_force_request_n=force_n,
             shift_actuator_enable=enable,
@@ -228,28 +244,15 @@ class PlantNodes:
     def _set_values(self, outputs: PlantOutputs, now_s: float) -> None:
         tx = self.tx
         if "SAC" in self.nodes:
-            tx.set_values(
-                "SAC_Status",
-                {
-                    "ActuatorState": self.actuator_state,
-                    "SleevePosition_m": outputs.sleeve_position_m,
-                    "SleeveVelocity_m_s": outputs.sleeve_velocity_m_s,
-                    "ShiftForceActual_N": outputs.shift_force_actual_n,
-                },
-            )
+            sac = signal_values(STATUS_SIGNALS["SAC_Status"], outputs)
+            sac["ActuatorState"] = self.actuator_state
+            tx.set_values("SAC_Status", sac)
         if "INV" in self.nodes:
-            tx.set_values(
-                "INV_Status",
-                {
-                    "InverterState": self.inverter_state,
-                    "MotorSpeed_rad_s": outputs.motor_speed_rad_s,
-                    "MotorTorque_Nm": outputs.motor_torque_nm,
-                },
-            )
+            inv = signal_values(STATUS_SIGNALS["INV_Status"], outputs)
+            inv["InverterState"] = self.inverter_state
+            tx.set_values("INV_Status", inv)
         if "TSM" in self.nodes:
-            tx.set_values(
-                "TSM_Speeds", {"OutputShaftSpeed_rad_s": outputs.output_shaft_speed_rad_s}
-            )
+            tx.set_values("TSM_Speeds", signal_values(STATUS_SIGNALS["TSM_Speeds"], outputs))
         if "VCU" in self.nodes:
             tx.set_values(
                 "VCU_Request",
@@ -258,10 +261,4 @@ class PlantNodes:
                     "DriverTorqueDemand_Nm": self.scenario.driver_torque_at(now_s),
                 },
             )
-            tx.set_values(
-                "VCU_Vehicle",
-                {
-                    "VehicleSpeed_m_s": outputs.vehicle_speed_m_s,
-                    "VehicleAccel_m_s2": outputs.vehicle_accel_m_s2,
-                },
-            )
+            tx.set_values("VCU_Vehicle", signal_values(STATUS_SIGNALS["VCU_Vehicle"], outputs))

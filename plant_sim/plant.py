@@ -9,20 +9,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from enum import IntEnum
 
 import numpy as np
 
+from can_io.contract import MotorMode
 from plant_sim import model as m
 from plant_sim.params import ParameterError, PlantParams
-
-
-class MotorMode(IntEnum):
-    """Inverter mode request (numeric values are the CAN contract)."""
-
-    OFF = 0
-    TORQUE = 1
-    SPEED = 2
 
 
 @dataclass(frozen=True)

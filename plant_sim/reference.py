@@ -12,11 +12,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from can_io.contract import MotorMode
 from plant_sim import model as m
 from plant_sim.driver import RPM, metric_config, trace_from_records
 from plant_sim.metrics import ShiftMetrics, compute_metrics
 from plant_sim.params import PlantParams
-from plant_sim.plant import MotorMode, Plant, PlantInputs
+from plant_sim.plant import Plant, PlantInputs
 
 
 @dataclass(frozen=True)

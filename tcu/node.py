@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import can
 
 from can_io.codec import Codec
+from can_io.contract import signal_values
 from can_io.rx import RxSupervisor
 from can_io.tx import CyclicTx
 from tcu.config import TcuConfig
@@ -47,6 +48,29 @@ _INPUT_SENDER = {
     "TSM_Speeds": "TSM",
     "VCU_Request": "VCU",
     "VCU_Vehicle": "VCU",
+}
+# the signals the TCU takes as plain numbers: into TcuInputs, and out of TcuOutputs (the
+# states, flags and ages around them are mapped in the code below)
+INPUT_SIGNALS: dict[str, dict[str, str]] = {
+    "SAC_Status": {
+        "SleevePosition_m": "sleeve_position_m",
+        "SleeveVelocity_m_s": "sleeve_velocity_m_s",
+        "ShiftForceActual_N": "shift_force_actual_n",
+    },
+    "INV_Status": {"MotorSpeed_rad_s": "motor_speed_rad_s", "MotorTorque_Nm": "motor_torque_nm"},
+    "TSM_Speeds": {"OutputShaftSpeed_rad_s": "output_shaft_speed_rad_s"},
+    "VCU_Request": {"DriverTorqueDemand_Nm": "driver_torque_demand_nm"},
+    "VCU_Vehicle": {
+        "VehicleSpeed_m_s": "vehicle_speed_m_s",
+        "VehicleAccel_m_s2": "vehicle_accel_m_s2",
+    },
+}
+COMMAND_SIGNALS: dict[str, dict[str, str]] = {
+    "TCU_ShiftCmd": {"ShiftForceRequest_N": "shift_force_request_n"},
+    "TCU_MotorCmd": {
+        "MotorTorqueRequest_Nm": "motor_torque_request_nm",
+        "MotorSpeedRequest_rad_s": "motor_speed_request_rad_s",
+    },
 }
 _ACTUATOR_STATES = {int(s): s for s in ActuatorState}
 _INVERTER_STATES = {int(s): s for s in InverterState}
@@ -235,29 +259,24 @@ class TcuNode:
         rx = self.rx
         sac = rx.values("SAC_Status")
         inv = rx.values("INV_Status")
-        tsm = rx.values("TSM_Speeds")
         request = rx.values("VCU_Request")
-        vehicle = rx.values("VCU_Vehicle")
         actuator_state = _ACTUATOR_STATES.get(int(sac["ActuatorState"]))
         inverter_state = _INVERTER_STATES.get(int(inv["InverterState"]))
         shift_request = _SHIFT_REQUESTS.get(int(request["ShiftRequest"]))
+        numbers = {
+            field: float(rx.values(message)[signal])
+            for message, fields in INPUT_SIGNALS.items()
+            for signal, field in fields.items()
+        }
         return TcuInputs(
             time_s=now_s,
-            sleeve_position_m=float(sac["SleevePosition_m"]),
-            sleeve_velocity_m_s=float(sac["SleeveVelocity_m_s"]),
-            shift_force_actual_n=float(sac["ShiftForceActual_N"]),
+            **numbers,
             actuator_state=ActuatorState.FAULT if actuator_state is None else actuator_state,
             actuator_valid=rx.valid("SAC_Status") and actuator_state is not None,
-            motor_speed_rad_s=float(inv["MotorSpeed_rad_s"]),
-            motor_torque_nm=float(inv["MotorTorque_Nm"]),
             inverter_state=InverterState.FAULT if inverter_state is None else inverter_state,
             inverter_valid=rx.valid("INV_Status") and inverter_state is not None,
-            output_shaft_speed_rad_s=float(tsm["OutputShaftSpeed_rad_s"]),
             speed_valid=rx.valid("TSM_Speeds"),
-            driver_torque_demand_nm=float(request["DriverTorqueDemand_Nm"]),
             shift_request=ShiftRequest.NONE if shift_request is None else shift_request,
-            vehicle_speed_m_s=float(vehicle["VehicleSpeed_m_s"]),
-            vehicle_accel_m_s2=float(vehicle["VehicleAccel_m_s2"]),
             vehicle_valid=rx.valid("VCU_Request")
             and rx.valid("VCU_Vehicle")
             and shift_request is not None,
@@ -267,21 +286,12 @@ class TcuNode:
 
     def _set_command_values(self, outputs: TcuOutputs) -> None:
         assert self.command_tx is not None
-        self.command_tx.set_values(
-            "TCU_ShiftCmd",
-            {
-                "ShiftActuatorEnable": int(outputs.shift_actuator_enable),
-                "ShiftForceRequest_N": outputs.shift_force_request_n,
-            },
-        )
-        self.command_tx.set_values(
-            "TCU_MotorCmd",
-            {
-                "MotorModeRequest": int(outputs.motor_mode),
-                "MotorTorqueRequest_Nm": outputs.motor_torque_request_nm,
-                "MotorSpeedRequest_rad_s": outputs.motor_speed_request_rad_s,
-            },
-        )
+        shift = signal_values(COMMAND_SIGNALS["TCU_ShiftCmd"], outputs)
+        shift["ShiftActuatorEnable"] = int(outputs.shift_actuator_enable)
+        self.command_tx.set_values("TCU_ShiftCmd", shift)
+        motor = signal_values(COMMAND_SIGNALS["TCU_MotorCmd"], outputs)
+        motor["MotorModeRequest"] = int(outputs.motor_mode)
+        self.command_tx.set_values("TCU_MotorCmd", motor)
 
     def _set_status_values(self, outputs: TcuOutputs, now_s: float) -> None:
         self.status_tx.set_values(

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from can_io import DEFAULT_DBC_PATH, Codec, ContractError
+from can_io.contract import BOOLEAN_SIGNALS, SIGNAL_ENUMS
 
 VENV_BIN = Path(sys.executable).parent
 
@@ -42,25 +43,6 @@ EXPECTED_MESSAGES = [
     (0x7E1, "SIM_TickDone", {"TCU", "SAC", "INV", "TSM", "VCU"}, {"SIM"}, "all", None, False,
      {"NodeId", "TickIndex"}),
 ]  # fmt: skip
-
-EXPECTED_CHOICES = {
-    "MotorModeRequest": {0: "OFF", 1: "TORQUE", 2: "SPEED"},
-    "ActuatorState": {0: "INIT", 1: "READY", 2: "ACTIVE", 3: "SAFE_STOP", 4: "FAULT"},
-    "InverterState": {0: "INIT", 1: "READY", 2: "TORQUE", 3: "SPEED", 4: "FAULT"},
-    "ShiftRequest": {0: "NONE", 1: "GEAR_1", 2: "GEAR_2"},
-    "RequestedGear": {0: "NONE", 1: "GEAR_1", 2: "GEAR_2"},
-    "ClearLatchedFaults": {0: "FALSE", 1: "TRUE"},
-    "CurrentGear": {0: "NEUTRAL", 1: "GEAR_1", 2: "GEAR_2", 15: "UNKNOWN"},
-    "TargetGear": {0: "NEUTRAL", 1: "GEAR_1", 2: "GEAR_2", 15: "UNKNOWN"},
-    "ShiftPhase": dict(enumerate(
-        ["INIT", "IN_GEAR", "TORQUE_REDUCTION", "DISENGAGE", "SPEED_SYNC", "ENGAGE",
-         "TORQUE_RESTORE", "SAFE_NEUTRAL", "FAULT_LATCHED"])),
-    "FaultCode": dict(enumerate(
-        ["NONE", "DISENGAGE_TIMEOUT", "SYNC_TIMEOUT", "ENGAGE_TIMEOUT", "TORQUE_RAMP_TIMEOUT",
-         "ACTUATOR_RX_INVALID", "INVERTER_RX_INVALID", "SPEED_RX_INVALID", "VEHICLE_RX_INVALID",
-         "POSITION_IMPLAUSIBLE", "SPEED_IMPLAUSIBLE", "ACTUATOR_REPORTED_FAULT",
-         "INVERTER_REPORTED_FAULT", "GUARD_LIMITED", "SHIFT_REJECTED", "TOOTH_BUTT"])),
-}  # fmt: skip
 
 
 def test_dbc_loads_in_cantools_strict_mode() -> None:
@@ -115,13 +97,26 @@ def test_sim_messages_sit_in_the_simulation_only_range(codec: Codec) -> None:
     assert all(not 0x7E0 <= s.frame_id <= 0x7EF for s in others)
 
 
-def test_value_tables_are_the_contract_enums(codec: Codec) -> None:
-    found = {}
-    for spec in codec.messages.values():
-        for signal in spec.signals:
-            if signal.name in EXPECTED_CHOICES:
-                found[signal.name] = dict(signal.choices)
-    assert found == EXPECTED_CHOICES
+def test_every_value_table_is_the_enum_both_sides_use(codec: Codec) -> None:
+    tables = {
+        signal.name: {int(value): str(name) for value, name in signal.choices.items()}
+        for spec in codec.messages.values()
+        for signal in spec.signals
+        if signal.choices
+    }
+    # the lockstep barrier reads NodeId's table from the DBC itself (can_io/lockstep.py)
+    assert set(tables) == set(SIGNAL_ENUMS) | set(BOOLEAN_SIGNALS) | {"NodeId"}
+    for name, enum in SIGNAL_ENUMS.items():
+        assert tables[name] == {member.value: member.name for member in enum}, name
+    for name in BOOLEAN_SIGNALS:
+        assert tables[name] == {0: "FALSE", 1: "TRUE"}, name
+
+
+def test_the_tcu_speaks_the_contract_enums() -> None:
+    import tcu.types
+
+    for enum in set(SIGNAL_ENUMS.values()):
+        assert getattr(tcu.types, enum.__name__) is enum
 
 
 SUFFIX_UNITS = {"_N": "N", "_m": "m", "_m_s": "m/s", "_Nm": "Nm", "_rad_s": "rad/s",

@@ -4,13 +4,8 @@ the TCU's silence, and out of it again on the commands of a TCU that starts afre
 from __future__ import annotations
 
 from can_io.codec import Codec
-from plant_sim.nodes import (
-    ACTUATOR_INIT,
-    ACTUATOR_READY,
-    ACTUATOR_SAFE_STOP,
-    DriveScenario,
-    PlantNodes,
-)
+from can_io.contract import ActuatorState
+from plant_sim.nodes import DriveScenario, PlantNodes
 from plant_sim.params import load_params
 from plant_sim.plant import Plant
 
@@ -35,11 +30,11 @@ def test_a_restarted_tcus_commands_take_the_actuator_out_of_safe_stop() -> None:
         nodes.receive([_command(codec, 7 + tick)], now_s)
         nodes.tick(now_s, DT_S)
         now_s += DT_S
-    assert nodes.actuator_state == ACTUATOR_READY
+    assert nodes.actuator_state == ActuatorState.READY
     for _ in range(40):  # it dies: silence beyond the 10 ms command timeout
         nodes.tick(now_s, DT_S)
         now_s += DT_S
-    assert nodes.actuator_state == ACTUATOR_SAFE_STOP
+    assert nodes.actuator_state == ActuatorState.SAFE_STOP
     states = []
     for tick in range(20):  # the restarted TCU, its counter from 0 again
         nodes.receive([_command(codec, tick)], now_s)
@@ -47,18 +42,18 @@ def test_a_restarted_tcus_commands_take_the_actuator_out_of_safe_stop() -> None:
         states.append(nodes.actuator_state)
         now_s += DT_S
     # out of SAFE_STOP within a few frames, well inside the TCU's start-up wait
-    assert ACTUATOR_SAFE_STOP not in states[5:]
-    assert states[-1] == ACTUATOR_READY
+    assert ActuatorState.SAFE_STOP not in states[5:]
+    assert states[-1] == ActuatorState.READY
 
 
 def test_the_actuator_starts_in_init_and_is_ready_with_a_valid_position_before_any_command() -> (
     None
 ):
     codec, nodes = _nodes()
-    assert nodes.actuator_state == ACTUATOR_INIT
+    assert nodes.actuator_state == ActuatorState.INIT
     frames = nodes.tick(0.0, DT_S)
     status = [f for f in frames if f.arbitration_id == codec.message("SAC_Status").frame_id]
     assert status and codec.decode_payload("SAC_Status", status[0].data)["ActuatorState"] == 1
     for tick in range(1, 30):  # no TCU yet: no force, and no SAFE_STOP for a silence never broken
         nodes.tick(tick * DT_S, DT_S)
-        assert nodes.actuator_state == ACTUATOR_READY
+        assert nodes.actuator_state == ActuatorState.READY

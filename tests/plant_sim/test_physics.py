@@ -7,10 +7,11 @@ import math
 import numpy as np
 import pytest
 
+from can_io.contract import MotorMode
 from plant_sim import model as m
 from plant_sim.driver import RPM, run_engagement
 from plant_sim.params import PlantParams, load_params, with_overrides
-from plant_sim.plant import MotorMode, Plant, PlantInputs
+from plant_sim.plant import Plant, PlantInputs
 
 LOSSLESS = {
     "powertrain.input_shaft_damping_nm_s_rad": 0.0,

@@ -6,8 +6,9 @@ import math
 
 import pytest
 
+from can_io.contract import MotorMode
 from plant_sim.params import ParameterError, load_params, with_overrides
-from plant_sim.plant import MotorMode, Plant, PlantInputs, PlantOutputs
+from plant_sim.plant import Plant, PlantInputs, PlantOutputs
 
 
 @pytest.fixture(scope="module")
