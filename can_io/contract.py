@@ -1,12 +1,20 @@
-"""The DBC's value tables as enums, once for both sides (tests/can_io/test_dbc.py checks each
-against the DBC, names and values): what a signal with a table carries. And the one helper
-each side's map from its I/O types to the signals goes through (tcu/node.py, plant_sim/nodes.py,
-cosim/offline.py use the maps the sides declare)."""
+"""The contract as both sides' code speaks it, derived from the DBC where it can be.
+
+The value tables are enums, defined once (tests/can_io/test_dbc.py checks each against the DBC,
+names and values). Every other application signal is a plain number, and the I/O types of
+both sides name its attribute after it by one rule (``SleevePosition_m`` ->
+``sleeve_position_m``): :func:`number_signals` reads a message's map from the DBC.
+"""
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from enum import IntEnum
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from can_io.codec import Codec
 
 
 class MotorMode(IntEnum):
@@ -106,6 +114,23 @@ SIGNAL_ENUMS: dict[str, type[IntEnum]] = {
     "FaultCode": FaultCode,
 }
 BOOLEAN_SIGNALS = ("ShiftActuatorEnable", "ClearLatchedFaults")
+
+TABLE_SIGNALS = frozenset(SIGNAL_ENUMS) | frozenset(BOOLEAN_SIGNALS)
+
+
+def attribute_name(signal: str) -> str:
+    """The I/O types' attribute for a plain-number signal: the words of its name in lower case,
+    then its unit (``ShiftForceActual_N`` -> ``shift_force_actual_n``)."""
+    name, _, unit = signal.partition("_")
+    words = [word.lower() for word in re.findall(r"[A-Z][a-z0-9]*", name)]
+    return "_".join(words + ([unit.lower()] if unit else []))
+
+
+def number_signals(codec: Codec, message: str) -> dict[str, str]:
+    """``message``'s plain-number signals (all its application signals but the value
+    tables), each with the attribute that carries it."""
+    names = codec.message(message).application_signal_names
+    return {signal: attribute_name(signal) for signal in names if signal not in TABLE_SIGNALS}
 
 
 def signal_values(fields: Mapping[str, str], values: object) -> dict[str, float]:

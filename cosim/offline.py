@@ -22,16 +22,15 @@ from dataclasses import dataclass, replace
 from typing import Any, Protocol, TypeVar
 
 from can_io.codec import Codec
-from can_io.contract import signal_values
+from can_io.contract import number_signals, signal_values
 from cosim.run import CosimScenario, with_strategy
 from plant_sim.driver import metric_config
 from plant_sim.metrics import ShiftMetrics, compute_metrics
-from plant_sim.nodes import STATUS_SIGNALS, ShiftEvent, TraceRecorder, driver_torque_at
+from plant_sim.nodes import ShiftEvent, TraceRecorder, driver_torque_at
 from plant_sim.params import PlantParams, load_params
 from plant_sim.plant import Plant, PlantInputs, PlantOutputs
 from tcu.config import TcuConfig
 from tcu.core import TcuCore
-from tcu.node import COMMAND_SIGNALS
 from tcu.types import (
     ActuatorState,
     InverterState,
@@ -46,10 +45,7 @@ _T = TypeVar("_T", PlantOutputs, TcuOutputs)
 _PLANT_MESSAGES = ("SAC_Status", "INV_Status", "TSM_Speeds", "VCU_Request", "VCU_Vehicle")
 _TCU_MESSAGES = ("TCU_ShiftCmd", "TCU_MotorCmd")
 _NO_COMMAND = PlantInputs()  # actuator disabled, motor off: what the plant does before commands
-# the signals each message carries, by the field of PlantOutputs / TcuOutputs they come from:
-# each side's own map (the driver's demand, VCU_Request's one number, comes from the scenario)
-_PLANT_SIGNALS = {**STATUS_SIGNALS, "VCU_Request": {}}
-_TCU_SIGNALS = COMMAND_SIGNALS
+_NO_NUMBERS = ("VCU_Request",)  # its one number, the driver's demand, is the scenario's
 
 
 @dataclass
@@ -169,6 +165,11 @@ def run_offline(
     ``idle_dog_phase_fraction``: where the idle gear's dog teeth stand at the start
     (:class:`plant_sim.plant.Plant`)."""
     codec = Codec()
+    # each message's plain numbers, by the field of PlantOutputs / TcuOutputs they come from
+    plant_numbers = {
+        name: {} if name in _NO_NUMBERS else number_signals(codec, name) for name in _PLANT_MESSAGES
+    }
+    tcu_numbers = {name: number_signals(codec, name) for name in _TCU_MESSAGES}
     params = plant_params or load_params()
     core = TcuCore(with_strategy(calibration or TcuConfig(), scenario.strategy))
     plant = Plant(
@@ -223,9 +224,7 @@ def run_offline(
                 if not bus_timing:
                     plant_seen[name] = commands
                 elif (k - commands_from) % cycle == 0:
-                    in_flight_to_plant[name] = _as_encoded(
-                        codec, name, _TCU_SIGNALS[name], commands
-                    )
+                    in_flight_to_plant[name] = _as_encoded(codec, name, tcu_numbers[name], commands)
         # --- the plant's tick: what the TCU sent in the previous tick has arrived
         if bus_timing:
             plant_seen.update(in_flight_to_plant_previous)
@@ -238,7 +237,7 @@ def run_offline(
         recorder.append(outputs)
         for name, cycle in plant_cycles.items():
             if k % cycle == 0:
-                encoded = _as_encoded(codec, name, _PLANT_SIGNALS[name], outputs)
+                encoded = _as_encoded(codec, name, plant_numbers[name], outputs)
                 in_flight_to_tcu[name] = (now_s, encoded)
         in_flight_to_plant_previous, in_flight_to_plant = in_flight_to_plant, {}
         if plan is not None and plan.done:

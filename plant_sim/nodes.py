@@ -22,7 +22,13 @@ import can
 import numpy as np
 
 from can_io.codec import Codec
-from can_io.contract import ActuatorState, InverterState, MotorMode, signal_values
+from can_io.contract import (
+    ActuatorState,
+    InverterState,
+    MotorMode,
+    number_signals,
+    signal_values,
+)
 from can_io.rx import DEFAULT_TIMEOUT_CYCLES, RxSupervisor
 from can_io.tx import CyclicTx
 from plant_sim.metrics import ShiftTrace
@@ -32,21 +38,9 @@ if TYPE_CHECKING:
     from plant_sim.faults import PlantFaultInjector
 
 PLAYABLE_NODES: tuple[str, ...] = ("SAC", "INV", "TSM", "VCU")
-# the signals the plant sends as plain numbers out of PlantOutputs (the states beside them and
-# the driver's request are mapped in the code below)
-STATUS_SIGNALS: dict[str, dict[str, str]] = {
-    "SAC_Status": {
-        "SleevePosition_m": "sleeve_position_m",
-        "SleeveVelocity_m_s": "sleeve_velocity_m_s",
-        "ShiftForceActual_N": "shift_force_actual_n",
-    },
-    "INV_Status": {"MotorSpeed_rad_s": "motor_speed_rad_s", "MotorTorque_Nm": "motor_torque_nm"},
-    "TSM_Speeds": {"OutputShaftSpeed_rad_s": "output_shaft_speed_rad_s"},
-    "VCU_Vehicle": {
-        "VehicleSpeed_m_s": "vehicle_speed_m_s",
-        "VehicleAccel_m_s2": "vehicle_accel_m_s2",
-    },
-}
+# what the plant's nodes send, and where PlantOutputs gives the numbers (VCU_Request's come from
+# the driving scenario)
+STATUS_MESSAGES = ("SAC_Status", "INV_Status", "TSM_Speeds", "VCU_Vehicle")
 COMMAND_MESSAGES = ("TCU_ShiftCmd", "TCU_MotorCmd")
 MONITORED_MESSAGES = ("TCU_Status",)
 
@@ -137,6 +131,7 @@ class PlantNodes:
         self.scenario = scenario
         self.nodes = tuple(nodes)
         self.rx = RxSupervisor(codec, COMMAND_MESSAGES + MONITORED_MESSAGES)
+        self.status_signals = {name: number_signals(codec, name) for name in STATUS_MESSAGES}
         self.command_timeout_s = self.rx_timeout_s("TCU_ShiftCmd")
         tx_names = [name for node in self.nodes for name in codec.messages_sent_by(node)]
         cyclic = [name for name in tx_names if codec.message(name).cycle_time_s is not None]
@@ -244,15 +239,15 @@ class PlantNodes:
     def _set_values(self, outputs: PlantOutputs, now_s: float) -> None:
         tx = self.tx
         if "SAC" in self.nodes:
-            sac = signal_values(STATUS_SIGNALS["SAC_Status"], outputs)
+            sac = signal_values(self.status_signals["SAC_Status"], outputs)
             sac["ActuatorState"] = self.actuator_state
             tx.set_values("SAC_Status", sac)
         if "INV" in self.nodes:
-            inv = signal_values(STATUS_SIGNALS["INV_Status"], outputs)
+            inv = signal_values(self.status_signals["INV_Status"], outputs)
             inv["InverterState"] = self.inverter_state
             tx.set_values("INV_Status", inv)
         if "TSM" in self.nodes:
-            tx.set_values("TSM_Speeds", signal_values(STATUS_SIGNALS["TSM_Speeds"], outputs))
+            tx.set_values("TSM_Speeds", signal_values(self.status_signals["TSM_Speeds"], outputs))
         if "VCU" in self.nodes:
             tx.set_values(
                 "VCU_Request",
@@ -261,4 +256,4 @@ class PlantNodes:
                     "DriverTorqueDemand_Nm": self.scenario.driver_torque_at(now_s),
                 },
             )
-            tx.set_values("VCU_Vehicle", signal_values(STATUS_SIGNALS["VCU_Vehicle"], outputs))
+            tx.set_values("VCU_Vehicle", signal_values(self.status_signals["VCU_Vehicle"], outputs))

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import can
 
 from can_io.codec import Codec
-from can_io.contract import signal_values
+from can_io.contract import number_signals, signal_values
 from can_io.rx import RxSupervisor
 from can_io.tx import CyclicTx
 from tcu.config import TcuConfig
@@ -48,29 +48,6 @@ _INPUT_SENDER = {
     "TSM_Speeds": "TSM",
     "VCU_Request": "VCU",
     "VCU_Vehicle": "VCU",
-}
-# the signals the TCU takes as plain numbers: into TcuInputs, and out of TcuOutputs (the
-# states, flags and ages around them are mapped in the code below)
-INPUT_SIGNALS: dict[str, dict[str, str]] = {
-    "SAC_Status": {
-        "SleevePosition_m": "sleeve_position_m",
-        "SleeveVelocity_m_s": "sleeve_velocity_m_s",
-        "ShiftForceActual_N": "shift_force_actual_n",
-    },
-    "INV_Status": {"MotorSpeed_rad_s": "motor_speed_rad_s", "MotorTorque_Nm": "motor_torque_nm"},
-    "TSM_Speeds": {"OutputShaftSpeed_rad_s": "output_shaft_speed_rad_s"},
-    "VCU_Request": {"DriverTorqueDemand_Nm": "driver_torque_demand_nm"},
-    "VCU_Vehicle": {
-        "VehicleSpeed_m_s": "vehicle_speed_m_s",
-        "VehicleAccel_m_s2": "vehicle_accel_m_s2",
-    },
-}
-COMMAND_SIGNALS: dict[str, dict[str, str]] = {
-    "TCU_ShiftCmd": {"ShiftForceRequest_N": "shift_force_request_n"},
-    "TCU_MotorCmd": {
-        "MotorTorqueRequest_Nm": "motor_torque_request_nm",
-        "MotorSpeedRequest_rad_s": "motor_speed_request_rad_s",
-    },
 }
 _ACTUATOR_STATES = {int(s): s for s in ActuatorState}
 _INVERTER_STATES = {int(s): s for s in InverterState}
@@ -109,6 +86,10 @@ class TcuNode:
         self.config = config
         self.core = TcuCore(config)
         self.rx = RxSupervisor(codec, INPUT_MESSAGES)
+        # the plain numbers into TcuInputs and out of TcuOutputs (the states, flags and ages
+        # around them are mapped below)
+        self.input_signals = {name: number_signals(codec, name) for name in INPUT_MESSAGES}
+        self.command_signals = {name: number_signals(codec, name) for name in COMMAND_MESSAGES}
         self.status_tx = CyclicTx(codec, STATUS_MESSAGES)
         self.command_tx: CyclicTx | None = None
         self._manual_id = codec.message(MANUAL_REQUEST_MESSAGE).frame_id
@@ -265,7 +246,7 @@ class TcuNode:
         shift_request = _SHIFT_REQUESTS.get(int(request["ShiftRequest"]))
         numbers = {
             field: float(rx.values(message)[signal])
-            for message, fields in INPUT_SIGNALS.items()
+            for message, fields in self.input_signals.items()
             for signal, field in fields.items()
         }
         return TcuInputs(
@@ -286,10 +267,10 @@ class TcuNode:
 
     def _set_command_values(self, outputs: TcuOutputs) -> None:
         assert self.command_tx is not None
-        shift = signal_values(COMMAND_SIGNALS["TCU_ShiftCmd"], outputs)
+        shift = signal_values(self.command_signals["TCU_ShiftCmd"], outputs)
         shift["ShiftActuatorEnable"] = int(outputs.shift_actuator_enable)
         self.command_tx.set_values("TCU_ShiftCmd", shift)
-        motor = signal_values(COMMAND_SIGNALS["TCU_MotorCmd"], outputs)
+        motor = signal_values(self.command_signals["TCU_MotorCmd"], outputs)
         motor["MotorModeRequest"] = int(outputs.motor_mode)
         self.command_tx.set_values("TCU_MotorCmd", motor)
 

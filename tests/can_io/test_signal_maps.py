@@ -1,5 +1,5 @@
-"""Each side's map between its I/O types and the DBC's signals covers every signal of the
-messages it maps: the numbers through the map, the value tables through the contract's enums."""
+"""Each side's plain-number signals, read from the DBC (can_io/contract.py), are attributes of
+the I/O types it maps them to, and with the value tables they are every signal the message has."""
 
 from __future__ import annotations
 
@@ -8,27 +8,34 @@ import dataclasses
 import pytest
 
 from can_io.codec import Codec
-from can_io.contract import BOOLEAN_SIGNALS, SIGNAL_ENUMS
-from plant_sim.nodes import STATUS_SIGNALS
+from can_io.contract import TABLE_SIGNALS, attribute_name, number_signals
+from plant_sim.nodes import STATUS_MESSAGES
 from plant_sim.plant import PlantOutputs
-from tcu.node import COMMAND_SIGNALS, INPUT_SIGNALS
+from tcu.node import COMMAND_MESSAGES, INPUT_MESSAGES
 from tcu.types import TcuInputs, TcuOutputs
 
-TABLES = set(SIGNAL_ENUMS) | set(BOOLEAN_SIGNALS)
 MAPS = [
-    ("TCU inputs", INPUT_SIGNALS, TcuInputs),
-    ("TCU commands", COMMAND_SIGNALS, TcuOutputs),
-    ("plant status", STATUS_SIGNALS, PlantOutputs),
+    ("TCU inputs", INPUT_MESSAGES, TcuInputs),
+    ("TCU commands", COMMAND_MESSAGES, TcuOutputs),
+    ("plant status", STATUS_MESSAGES, PlantOutputs),
 ]
 
 
-@pytest.mark.parametrize(("name", "signal_map", "io_type"), MAPS, ids=[m[0] for m in MAPS])
-def test_the_map_and_the_value_tables_cover_every_signal_of_its_messages(
-    name: str, signal_map: dict[str, dict[str, str]], io_type: type
+def test_a_signal_names_its_attribute_by_its_words_and_its_unit() -> None:
+    assert attribute_name("SleevePosition_m") == "sleeve_position_m"
+    assert attribute_name("ShiftForceActual_N") == "shift_force_actual_n"
+    assert attribute_name("VehicleAccel_m_s2") == "vehicle_accel_m_s2"
+    assert attribute_name("ShiftCount") == "shift_count"
+
+
+@pytest.mark.parametrize(("name", "messages", "io_type"), MAPS, ids=[m[0] for m in MAPS])
+def test_every_number_a_side_maps_is_an_attribute_of_its_io_type(
+    name: str, messages: tuple[str, ...], io_type: type
 ) -> None:
     codec = Codec()
     fields = {field.name for field in dataclasses.fields(io_type)}
-    for message, signals in signal_map.items():
+    for message in messages:
+        numbers = number_signals(codec, message)
         carried = set(codec.message(message).application_signal_names)
-        assert set(signals) | (carried & TABLES) == carried, (name, message)
-        assert set(signals.values()) <= fields, (name, message)
+        assert set(numbers) | (carried & TABLE_SIGNALS) == carried, (name, message)
+        assert set(numbers.values()) <= fields, (name, message, set(numbers.values()) - fields)
