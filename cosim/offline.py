@@ -26,7 +26,7 @@ from can_io.contract import number_signals, signal_values
 from cosim.run import CosimScenario, with_strategy
 from plant_sim.driver import metric_config
 from plant_sim.metrics import ShiftMetrics, compute_metrics
-from plant_sim.nodes import ShiftEvent, TraceRecorder, driver_torque_at
+from plant_sim.nodes import ShiftEvent, TraceRecorder, driver_torque_at, request_at
 from plant_sim.params import PlantParams, load_params
 from plant_sim.plant import Plant, PlantInputs, PlantOutputs
 from tcu.config import TcuConfig
@@ -77,14 +77,6 @@ def _as_encoded(codec: Codec, message_name: str, fields: dict[str, str], values:
     return replace(values, **changes)
 
 
-def _request_at(scenario: CosimScenario, time_s: float) -> int:
-    gear = 0
-    for event in scenario.shifts:
-        if event.at_s <= time_s + 1e-12:
-            gear = event.gear
-    return gear
-
-
 class RequestPlan(Protocol):
     """Shift requests that react to the TCU (the healthy soak's driver): what the VCU sends
     in VCU_Request at a time, told what the TCU answered in every tick, and when to stop."""
@@ -111,7 +103,9 @@ def _tcu_inputs(
     inv = seen["INV_Status"][1]
     tsm = seen["TSM_Speeds"][1]
     request_time_s, _ = seen["VCU_Request"]
-    request = plan.request_at(request_time_s) if plan else _request_at(scenario, request_time_s)
+    request = (
+        plan.request_at(request_time_s) if plan else request_at(scenario.shifts, request_time_s)
+    )
     vehicle = seen["VCU_Vehicle"][1]
     return TcuInputs(
         time_s=now_s,

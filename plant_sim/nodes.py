@@ -38,6 +38,8 @@ if TYPE_CHECKING:
     from plant_sim.faults import PlantFaultInjector
 
 PLAYABLE_NODES: tuple[str, ...] = ("SAC", "INV", "TSM", "VCU")
+# times are sums of ticks: an event at a tick's time counts though the sum falls short of it
+TIME_EPS_S = 1e-9
 # what the plant's nodes send, and where PlantOutputs gives the numbers (VCU_Request's come from
 # the driving scenario)
 STATUS_MESSAGES = ("SAC_Status", "INV_Status", "TSM_Speeds", "VCU_Vehicle")
@@ -76,11 +78,17 @@ class DriveScenario:
 
     def request_at(self, time_s: float) -> int:
         """The ShiftRequest in force at ``time_s``: the last event's gear, 0 before any."""
-        gear = 0
-        for event in self.shifts:
-            if event.at_s <= time_s:
-                gear = event.gear
-        return gear
+        return request_at(self.shifts, time_s)
+
+
+def request_at(shifts: tuple[ShiftEvent, ...], time_s: float) -> int:
+    """The gear of the last of ``shifts`` at or before ``time_s`` (within a rounding error of
+    the tick times), else 0."""
+    gear = 0
+    for event in shifts:
+        if event.at_s <= time_s + TIME_EPS_S:
+            gear = event.gear
+    return gear
 
 
 def driver_torque_at(initial_nm: float, steps: tuple[TorqueStep, ...], time_s: float) -> float:
