@@ -1,5 +1,5 @@
-"""I/O types of the TCU core (SI units, conventions of docs/interfaces), and the contract's
-enumerations it speaks in (defined once, beside the DBC, in can_io/contract.py).
+"""I/O types of the TCU core (SI units, the conventions below and docs/can-contract.md), and the
+contract's enumerations it speaks in (defined once, beside the DBC, in can_io/contract.py).
 
 Sign conventions: sleeve position x = 0 at neutral, positive towards gear 2, negative towards
 gear 1; shift force positive pushes towards gear 2; motor speed positive driving forwards.

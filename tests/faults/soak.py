@@ -39,9 +39,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from harness import Monitor
 
-from can_io.faulty_bus import FrameFault
+from can_io.faulty_bus import FRAME_FAULT_KINDS, FrameFault
 from cosim.run import CosimScenario, run_cosim
-from plant_sim.faults import PlantFault, PlantFaultInjector
+from plant_sim.faults import PLANT_FAULT_KINDS, PlantFault, PlantFaultInjector
 from plant_sim.nodes import ShiftEvent
 from plant_sim.params import load_params
 from plant_sim.service import PlantService
@@ -53,30 +53,9 @@ P = ShiftPhase
 SHIFT_AT_S = 0.1
 _END = {P.IN_GEAR, P.SAFE_NEUTRAL, P.FAULT_LATCHED}
 _PLANT_MESSAGES = ("SAC_Status", "INV_Status", "TSM_Speeds", "VCU_Request", "VCU_Vehicle")
-FRAME_KINDS = (
-    "drop",
-    "silence",
-    "delay",
-    "repeat",
-    "corrupt",
-    "masquerade",
-    "counter_jump",
-    "wrong_dlc",
-    "babble",
-    "bus_off",
-)
-PLANT_KINDS = (
-    "position_stuck",
-    "position_offset",
-    "position_noise",
-    "position_out_of_range",
-    "speed_sensor_loss",
-    "actuator_jammed",
-    "actuator_weak",
-    "spring_broken",
-    "em_torque_frozen",
-    "em_no_response",
-)
+# every kind the injectors know, in their order (a seed picks the same episodes as before)
+FRAME_KINDS = FRAME_FAULT_KINDS
+PLANT_KINDS = PLANT_FAULT_KINDS
 
 
 class _Done(Exception):
