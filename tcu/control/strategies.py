@@ -22,10 +22,17 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Protocol
 
-from tcu.config import DualPiConfig, StrategyConfig
+from tcu.config import (
+    ConstantForceConfig,
+    DualPiConfig,
+    ForceProfileConfig,
+    FuzzyDualPiConfig,
+    PiPositionConfig,
+    StrategyConfig,
+)
 from tcu.control.fuzzy import DELTA_KI_RULES, DELTA_KP_RULES, fired_rules, quantise
 from tcu.control.pi import PiController
 from tcu.types import TIME_EPS_S
@@ -54,9 +61,9 @@ def _clamp(value: float, limit: float) -> float:
 class ConstantForce:
     """Open loop: ±force_n towards the target until within ``deadband_m`` (Table 9: 250 N)."""
 
-    def __init__(self, force_n: float, deadband_m: float, force_limit_n: float) -> None:
-        self.force_n = min(force_n, force_limit_n)
-        self.deadband_m = deadband_m
+    def __init__(self, config: ConstantForceConfig, force_limit_n: float) -> None:
+        self.force_n = min(config.force_n, force_limit_n)
+        self.deadband_m = config.deadband_m
 
     def reset(self, position_m: float, velocity_m_s: float, target_m: float = 0.0) -> None:
         """Stateless: nothing to seed."""
@@ -71,8 +78,8 @@ class ConstantForce:
 class PiPositionForce:
     """F = Kp·e + Ki·∫e dt with e in mm (Table 9: Kp 120 N/mm, Ki 0.029 N/(mm·s))."""
 
-    def __init__(self, kp_n_per_mm: float, ki_n_per_mm_s: float, force_limit_n: float) -> None:
-        self.pi = PiController(kp_n_per_mm, ki_n_per_mm_s, force_limit_n)
+    def __init__(self, config: PiPositionConfig, force_limit_n: float) -> None:
+        self.pi = PiController(config.kp_n_per_mm, config.ki_n_per_mm_s, force_limit_n)
 
     def reset(self, position_m: float, velocity_m_s: float, target_m: float = 0.0) -> None:
         self.pi.reset()
@@ -85,17 +92,11 @@ class DualPiForce:
     """Outer PI: position error (mm) -> velocity target (m/s, clamped); inner PI: velocity
     error (m/s) -> force (N). Table 9: outer Kp 0.066, Ki 0.001; inner Kp 2000, Ki 0.1."""
 
-    def __init__(
-        self,
-        outer_kp: float,
-        outer_ki: float,
-        inner_kp: float,
-        inner_ki: float,
-        velocity_limit_m_s: float,
-        force_limit_n: float,
-    ) -> None:
-        self.outer = PiController(outer_kp, outer_ki, velocity_limit_m_s)
-        self.inner = PiController(inner_kp, inner_ki, force_limit_n)
+    def __init__(self, config: DualPiConfig, force_limit_n: float) -> None:
+        self.outer = PiController(
+            config.outer_kp_m_s_per_mm, config.outer_ki_m_s_per_mm_s, config.velocity_limit_m_s
+        )
+        self.inner = PiController(config.inner_kp_n_per_m_s, config.inner_ki_n_per_m, force_limit_n)
         self.velocity_target_m_s = 0.0
 
     def reset(self, position_m: float, velocity_m_s: float, target_m: float = 0.0) -> None:
@@ -118,28 +119,21 @@ class FuzzyDualPiForce(DualPiForce):
     kept non-negative.
     """
 
-    def __init__(
-        self,
-        outer_kp0: float,
-        outer_ki0: float,
-        inner_kp: float,
-        inner_ki: float,
-        velocity_limit_m_s: float,
-        force_limit_n: float,
-        ke_per_mm: float,
-        kec_per_mm_s: float,
-        kup: float,
-        kui: float,
-    ) -> None:
-        super().__init__(
-            outer_kp0, outer_ki0, inner_kp, inner_ki, velocity_limit_m_s, force_limit_n
+    def __init__(self, config: FuzzyDualPiConfig, force_limit_n: float) -> None:
+        loops = DualPiConfig(
+            outer_kp_m_s_per_mm=config.outer_kp0_m_s_per_mm,
+            outer_ki_m_s_per_mm_s=config.outer_ki0_m_s_per_mm_s,
+            inner_kp_n_per_m_s=config.inner_kp_n_per_m_s,
+            inner_ki_n_per_m=config.inner_ki_n_per_m,
+            velocity_limit_m_s=config.velocity_limit_m_s,
         )
-        self.kp0 = outer_kp0
-        self.ki0 = outer_ki0
-        self.ke = ke_per_mm
-        self.kec = kec_per_mm_s
-        self.kup = kup
-        self.kui = kui
+        super().__init__(loops, force_limit_n)
+        self.kp0 = config.outer_kp0_m_s_per_mm
+        self.ki0 = config.outer_ki0_m_s_per_mm_s
+        self.ke = config.ke_per_mm
+        self.kec = config.kec_per_mm_s
+        self.kup = config.kup_m_s_per_mm
+        self.kui = config.kui_m_s_per_mm_s
         self.direction = 1.0
         self.delta_kp = 0.0
         self.delta_ki = 0.0
@@ -182,23 +176,14 @@ class ForceProfile:
     ``stall_force_n`` until it does (``stall_force_n = 0`` turns the boost off).
     """
 
-    def __init__(
-        self,
-        travel_mm: Sequence[float],
-        force_n: Sequence[float],
-        force_limit_n: float,
-        *,
-        stall_time_s: float = 0.04,
-        stall_force_n: float = 0.0,
-        stall_advance_mm: float = 0.05,
-    ) -> None:
-        if len(travel_mm) != len(force_n) or len(travel_mm) < 2:
+    def __init__(self, config: ForceProfileConfig, force_limit_n: float) -> None:
+        if len(config.travel_mm) != len(config.force_n) or len(config.travel_mm) < 2:
             raise ValueError("force profile: need >= 2 breakpoints and one force per breakpoint")
-        self.travel_mm = tuple(float(t) for t in travel_mm)
-        self.force_n = tuple(min(float(f), force_limit_n) for f in force_n)
-        self.stall_time_s = stall_time_s
-        self.stall_force_n = min(stall_force_n, force_limit_n)
-        self.stall_advance_mm = stall_advance_mm
+        self.travel_mm = tuple(float(t) for t in config.travel_mm)
+        self.force_n = tuple(min(float(f), force_limit_n) for f in config.force_n)
+        self.stall_time_s = config.stall_time_s
+        self.stall_force_n = min(config.stall_force_n, force_limit_n)
+        self.stall_advance_mm = config.stall_advance_mm
         self.furthest_mm = -math.inf
         self.stalled_for_s = 0.0
 
@@ -234,65 +219,12 @@ class ForceProfile:
 StrategyFactory = Callable[[StrategyConfig, float], ForceStrategy]
 
 
-def _make_constant(config: StrategyConfig, force_limit_n: float) -> ForceStrategy:
-    c = config.constant
-    return ConstantForce(c.force_n, c.deadband_m, force_limit_n)
-
-
-def _make_pi_position(config: StrategyConfig, force_limit_n: float) -> ForceStrategy:
-    c = config.pi_position
-    return PiPositionForce(c.kp_n_per_mm, c.ki_n_per_mm_s, force_limit_n)
-
-
-def _make_dual_pi(config: StrategyConfig, force_limit_n: float) -> ForceStrategy:
-    return _dual_pi(config.dual_pi, force_limit_n)
-
-
-def _dual_pi(c: DualPiConfig, force_limit_n: float) -> ForceStrategy:
-    return DualPiForce(
-        c.outer_kp_m_s_per_mm,
-        c.outer_ki_m_s_per_mm_s,
-        c.inner_kp_n_per_m_s,
-        c.inner_ki_n_per_m,
-        c.velocity_limit_m_s,
-        force_limit_n,
-    )
-
-
-def _make_fuzzy_dual_pi(config: StrategyConfig, force_limit_n: float) -> ForceStrategy:
-    c = config.fuzzy_dual_pi
-    return FuzzyDualPiForce(
-        c.outer_kp0_m_s_per_mm,
-        c.outer_ki0_m_s_per_mm_s,
-        c.inner_kp_n_per_m_s,
-        c.inner_ki_n_per_m,
-        c.velocity_limit_m_s,
-        force_limit_n,
-        c.ke_per_mm,
-        c.kec_per_mm_s,
-        c.kup_m_s_per_mm,
-        c.kui_m_s_per_mm_s,
-    )
-
-
-def _make_force_profile(config: StrategyConfig, force_limit_n: float) -> ForceStrategy:
-    c = config.force_profile
-    return ForceProfile(
-        c.travel_mm,
-        c.force_n,
-        force_limit_n,
-        stall_time_s=c.stall_time_s,
-        stall_force_n=c.stall_force_n,
-        stall_advance_mm=c.stall_advance_mm,
-    )
-
-
 STRATEGIES: dict[str, StrategyFactory] = {
-    "constant": _make_constant,
-    "pi-position": _make_pi_position,
-    "dual-pi": _make_dual_pi,
-    "fuzzy-dual-pi": _make_fuzzy_dual_pi,
-    "force-profile": _make_force_profile,
+    "constant": lambda config, limit_n: ConstantForce(config.constant, limit_n),
+    "pi-position": lambda config, limit_n: PiPositionForce(config.pi_position, limit_n),
+    "dual-pi": lambda config, limit_n: DualPiForce(config.dual_pi, limit_n),
+    "fuzzy-dual-pi": lambda config, limit_n: FuzzyDualPiForce(config.fuzzy_dual_pi, limit_n),
+    "force-profile": lambda config, limit_n: ForceProfile(config.force_profile, limit_n),
 }
 
 
@@ -302,7 +234,7 @@ def make_disengage_strategy(
     """The disengagement's strategy: ``dual-pi`` with its own gains
     (``strategy.disengage_dual_pi``), the others with their shared sections."""
     if name == "dual-pi":
-        return _dual_pi(config.disengage_dual_pi, force_limit_n)
+        return DualPiForce(config.disengage_dual_pi, force_limit_n)
     return make_strategy(name, config, force_limit_n)
 
 

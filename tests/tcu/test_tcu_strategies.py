@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
 import pytest
 
-from tcu.config import SpeedSyncConfig, StrategyConfig
+from tcu.config import (
+    ConstantForceConfig,
+    DualPiConfig,
+    ForceProfileConfig,
+    FuzzyDualPiConfig,
+    SpeedSyncConfig,
+    StrategyConfig,
+)
 from tcu.control.pi import PiController
 from tcu.control.speed_sync import SpeedSyncController, TimeOptimalSpeedSync
 from tcu.control.strategies import (
@@ -42,8 +50,15 @@ def test_unknown_strategy_is_a_one_line_error() -> None:
         make_strategy("bang-bang", StrategyConfig(), LIMIT_N)
 
 
+def profile_of(
+    travel_mm: tuple[float, ...], force_n: tuple[float, ...], **stall: float
+) -> ForceProfileConfig:
+    """The shipped force profile's calibration section with these breakpoints."""
+    return dataclasses.replace(ForceProfileConfig(), travel_mm=travel_mm, force_n=force_n, **stall)
+
+
 def test_constant_force_sign_and_deadband() -> None:
-    strategy = ConstantForce(250.0, 0.0002, LIMIT_N)
+    strategy = ConstantForce(ConstantForceConfig(force_n=250.0, deadband_m=0.0002), LIMIT_N)
     assert strategy.update(0.0085, 0.0, 0.0, 0.001) == 250.0
     assert strategy.update(-0.0085, 0.0, 0.0, 0.001) == -250.0
     assert strategy.update(0.0085, 0.0084, 0.0, 0.001) == 0.0
@@ -51,7 +66,7 @@ def test_constant_force_sign_and_deadband() -> None:
 
 
 def test_force_profile_interpolates_on_travel_towards_the_target() -> None:
-    profile = ForceProfile([0.0, 2.0, 6.0], [100.0, 300.0, 50.0], LIMIT_N)
+    profile = ForceProfile(profile_of((0.0, 2.0, 6.0), (100.0, 300.0, 50.0)), LIMIT_N)
     # towards gear 2 (+x): travel = x
     assert profile.update(0.010, 0.001, 0.0, 0.001) == pytest.approx(200.0)
     assert profile.update(0.010, 0.004, 0.0, 0.001) == pytest.approx(175.0)
@@ -65,15 +80,15 @@ def test_force_profile_interpolates_on_travel_towards_the_target() -> None:
 
 
 def test_force_profile_is_clamped_to_the_force_limit() -> None:
-    profile = ForceProfile([0.0, 10.0], [1000.0, 1000.0], LIMIT_N)
+    profile = ForceProfile(profile_of((0.0, 10.0), (1000.0, 1000.0)), LIMIT_N)
     assert profile.update(0.010, 0.005, 0.0, 0.001) == LIMIT_N
     with pytest.raises(ValueError, match="one force per breakpoint"):
-        ForceProfile([0.0, 1.0], [1.0], LIMIT_N)
+        ForceProfile(profile_of((0.0, 1.0), (1.0,)), LIMIT_N)
 
 
 def test_force_profile_stall_boost() -> None:
     profile = ForceProfile(
-        [0.0, 10.0], [20.0, 20.0], LIMIT_N, stall_time_s=0.01, stall_force_n=250.0
+        profile_of((0.0, 10.0), (20.0, 20.0), stall_time_s=0.01, stall_force_n=250.0), LIMIT_N
     )
     profile.reset(0.0, 0.0, 0.010)
     dt_s = 0.001
@@ -93,7 +108,9 @@ def test_force_profile_stall_boost() -> None:
     profile.reset(-0.002, 0.0, -0.010)
     assert profile.update(-0.010, -0.0020, 0.0, dt_s) == -20.0
     # stall_force_n = 0: no boost
-    off = ForceProfile([0.0, 10.0], [20.0, 20.0], LIMIT_N, stall_time_s=0.01, stall_force_n=0.0)
+    off = ForceProfile(
+        profile_of((0.0, 10.0), (20.0, 20.0), stall_time_s=0.01, stall_force_n=0.0), LIMIT_N
+    )
     assert {off.update(0.010, 0.002, 0.0, dt_s) for _ in range(30)} == {20.0}
 
 
@@ -105,7 +122,16 @@ def test_pi_position_gain_units_are_newton_per_mm() -> None:
 
 
 def test_dual_pi_first_step_hand_computed() -> None:
-    strategy = DualPiForce(0.066, 0.001, 2000.0, 0.1, 0.5, LIMIT_N)
+    strategy = DualPiForce(
+        DualPiConfig(
+            outer_kp_m_s_per_mm=0.066,
+            outer_ki_m_s_per_mm_s=0.001,
+            inner_kp_n_per_m_s=2000.0,
+            inner_ki_n_per_m=0.1,
+            velocity_limit_m_s=0.5,
+        ),
+        LIMIT_N,
+    )
     strategy.reset(0.0084, 0.0, 0.0085)
     velocity_target = 0.066 * 0.1 + 0.001 * 0.1 * 0.001  # m/s from e = 0.1 mm
     expected = 2000.0 * (velocity_target - 0.01) + 0.1 * (velocity_target - 0.01) * 0.001
@@ -114,7 +140,18 @@ def test_dual_pi_first_step_hand_computed() -> None:
 
 
 def test_fuzzy_dual_pi_schedules_outer_gains() -> None:
-    strategy = FuzzyDualPiForce(0.05, 0.001, 2000.0, 0.1, 0.5, LIMIT_N, 0.5, 0.02, 0.01, 0.002)
+    gains = FuzzyDualPiConfig(
+        outer_kp0_m_s_per_mm=0.05,
+        outer_ki0_m_s_per_mm_s=0.001,
+        inner_kp_n_per_m_s=2000.0,
+        inner_ki_n_per_m=0.1,
+        velocity_limit_m_s=0.5,
+        ke_per_mm=0.5,
+        kec_per_mm_s=0.02,
+        kup_m_s_per_mm=0.01,
+        kui_m_s_per_mm_s=0.002,
+    )
+    strategy = FuzzyDualPiForce(gains, LIMIT_N)
     strategy.reset(0.0055, 0.0, 0.0085)
     # e = 3 mm, v = 25 mm/s -> de/dt = -25 mm/s: ΔKp = 0.015, ΔKi = 0.0015 (see test_fuzzy)
     strategy.update(0.0085, 0.0055, 0.025, 0.001)
