@@ -36,7 +36,7 @@ from tcu.control.speed_sync import (
     speed_difference_rad_s,
 )
 from tcu.control.strategies import ForceStrategy, make_disengage_strategy, make_strategy
-from tcu.safety.guard import OutputGuard
+from tcu.safety.guard import Command, Measured, OutputGuard
 from tcu.sequencer.sequencer import Sequencer, Validity, gear_from_position
 from tcu.types import (
     ActuatorState,
@@ -348,22 +348,17 @@ class TcuCore:
         if mode is MotorMode.OFF:
             self.torque_command_nm = 0.0
 
-        guarded = self.guard.check(
-            phase,
+        measured = Measured(
             position_m,
             valid.actuator,
             inputs.motor_speed_rad_s,
             inputs.output_shaft_speed_rad_s,
             valid.inverter and valid.speed,
-            enable,
-            force_n,
-            mode,
-            self.torque_command_nm,
-            speed_request_rad_s,
             velocity_m_s,
-            dt_s,
-            motor_speed_age_s=inputs.inverter_age_s,
+            inputs.inverter_age_s,
         )
+        command = Command(enable, force_n, mode, self.torque_command_nm, speed_request_rad_s)
+        guarded = self.guard.check(phase, measured, command, dt_s)
         if guarded.limited:
             seq.show_transient(FaultCode.GUARD_LIMITED)
             # keep the ramp state equal to what is actually commanded

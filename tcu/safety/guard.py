@@ -63,6 +63,30 @@ _MOTOR_RATE_STALE_S = 0.012
 extrapolated; the RX timeout covers the loss."""
 
 
+class Measured(NamedTuple):
+    """What the guard judges a command by: this cycle's measurements."""
+
+    position_m: float
+    position_valid: bool
+    motor_speed_rad_s: float
+    output_shaft_speed_rad_s: float
+    speeds_valid: bool
+    velocity_m_s: float = 0.0  # the sleeve's, + towards gear 2
+    # the motor speed's age (held while frames are lost: beyond guard.motor_speed_age_max_s
+    # dw counts as unknown)
+    motor_speed_age_s: float = 0.0
+
+
+class Command(NamedTuple):
+    """A command before the guard."""
+
+    enable: bool
+    force_n: float
+    mode: MotorMode
+    torque_nm: float
+    speed_rad_s: float
+
+
 class GuardedCommand(NamedTuple):
     """A command after the guard; ``limited`` is True if anything was clipped."""
 
@@ -271,28 +295,15 @@ class OutputGuard:
         return abs(dw) <= limit and abs(predicted) <= limit  # False for NaN
 
     def check(
-        self,
-        phase: ShiftPhase,
-        position_m: float,
-        position_valid: bool,
-        motor_speed_rad_s: float,
-        output_shaft_speed_rad_s: float,
-        speeds_valid: bool,
-        enable: bool,
-        force_n: float,
-        mode: MotorMode,
-        torque_nm: float,
-        speed_rad_s: float,
-        velocity_m_s: float = 0.0,
-        dt_s: float = 0.001,
-        motor_speed_age_s: float = 0.0,
+        self, phase: ShiftPhase, measured: Measured, command: Command, dt_s: float = 0.001
     ) -> GuardedCommand:
-        """Return the command with every rule applied (never raises).
+        """Return ``command`` with every rule applied (never raises).
 
         Call once per cycle (``dt_s`` apart): it also takes this cycle's speed samples for the
-        dw prediction. ``velocity_m_s``: the measured sleeve velocity (+ towards gear 2);
-        ``motor_speed_age_s``: the age of the motor speed's value (held while frames are lost:
-        beyond guard.motor_speed_age_max_s dw counts as unknown)."""
+        dw prediction."""
+        position_m, position_valid, motor_speed_rad_s, output_shaft_speed_rad_s = measured[:4]
+        speeds_valid, velocity_m_s, motor_speed_age_s = measured[4:]
+        enable, force_n, mode, torque_nm, speed_rad_s = command
         self.observe_speeds(motor_speed_rad_s, output_shaft_speed_rad_s, speeds_valid, dt_s)
         # a NaN age compares False: stale
         speeds_valid = speeds_valid and motor_speed_age_s <= self.motor_speed_age_max_s

@@ -24,7 +24,6 @@ TCU's own outputs in every test). The harness Monitor runs alongside.
 
 from __future__ import annotations
 
-import inspect
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -36,6 +35,7 @@ from can_io.rx import DEFAULT_ERROR_THRESHOLD
 from cosim.run import CosimResult, CosimScenario, run_cosim
 from plant_sim.service import PlantService
 from tcu.core import TcuCore
+from tcu.safety.guard import Command, Measured
 from tcu.service import TcuService
 from tcu.types import FaultCode, MotorMode, ShiftPhase, TcuOutputs
 
@@ -60,12 +60,11 @@ class SoftwareFault:
 def _corrupt_guard_inputs(core: TcuCore, corrupt: Callable[[dict[str, Any]], None]) -> None:
     """Alter the command the core hands to its output guard; the guard's code is untouched."""
     real_check = core.guard.check
-    signature = inspect.signature(real_check)
 
-    def check(*args: Any, **kwargs: Any) -> Any:
-        bound = signature.bind(*args, **kwargs)
-        corrupt(bound.arguments)
-        return real_check(*bound.args, **bound.kwargs)
+    def check(phase: ShiftPhase, measured: Measured, command: Command, dt_s: float) -> Any:
+        fields = command._asdict()
+        corrupt(fields)
+        return real_check(phase, measured, Command(**fields), dt_s)
 
     core.guard.check = check  # type: ignore[method-assign]
 

@@ -8,6 +8,7 @@ import pytest
 
 from tcu.config import TcuConfig
 from tcu.safety import OutputGuard
+from tcu.safety.guard import Command, Measured
 from tcu.types import MotorMode, ShiftPhase
 
 P = ShiftPhase
@@ -15,7 +16,17 @@ SYNCED = (60.0, 50.0)  # motor, output shaft rad/s: dw(gear 2) = 0, dw(gear 1) =
 UNSYNCED = (120.0, 50.0)  # dw(gear 2) = 50 rad/s, dw(gear 1) = 0
 
 
-def check(guard: OutputGuard, phase=P.ENGAGE, x=0.0, speeds=SYNCED, speeds_valid=True, **cmd):
+def check(
+    guard: OutputGuard,
+    phase=P.ENGAGE,
+    x=0.0,
+    speeds=SYNCED,
+    speeds_valid=True,
+    velocity_m_s=0.0,
+    dt_s=0.001,
+    motor_speed_age_s=0.0,
+    **cmd,
+):
     command = {
         "enable": True,
         "force_n": 0.0,
@@ -23,7 +34,10 @@ def check(guard: OutputGuard, phase=P.ENGAGE, x=0.0, speeds=SYNCED, speeds_valid
         "torque_nm": 0.0,
         "speed_rad_s": 0.0,
     } | cmd
-    return guard.check(phase, x, True, speeds[0], speeds[1], speeds_valid, **command)
+    measured = Measured(
+        x, True, speeds[0], speeds[1], speeds_valid, velocity_m_s, motor_speed_age_s
+    )
+    return guard.check(phase, measured, Command(**command), dt_s)
 
 
 def test_engagement_force_needs_a_small_speed_difference() -> None:

@@ -120,7 +120,7 @@ def test_a_sleeve_that_stops_short_of_any_synchronizer_contact_is_not_a_butt() -
 
 
 def test_the_guard_allows_the_butt_pulse_only_under_a_relieved_unengaged_sleeve() -> None:
-    from tcu.safety.guard import OutputGuard
+    from tcu.safety.guard import Command, Measured, OutputGuard
 
     config = TcuConfig()
     guard = OutputGuard(config)
@@ -128,9 +128,10 @@ def test_the_guard_allows_the_butt_pulse_only_under_a_relieved_unengaged_sleeve(
 
     def torque(force_n: float, position_m: float) -> float:
         out = guard.check(
-            P.ENGAGE, position_m, True, 49.8, 41.0, True, True, force_n,
-            MotorMode.TORQUE, 400.0, 0.0,
-        )  # fmt: skip
+            P.ENGAGE,
+            Measured(position_m, True, 49.8, 41.0, True),
+            Command(True, force_n, MotorMode.TORQUE, 400.0, 0.0),
+        )
         return out.motor_torque_request_nm
 
     assert torque(0.0, 0.002) == pytest.approx(limit)
