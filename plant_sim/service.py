@@ -37,25 +37,16 @@ import can
 
 from can_io.bus import (
     BusesConfig,
-    FrameRouter,
-    distinct_buses,
-    open_buses,
-    receive_pending,
-    shutdown_buses,
 )
 from can_io.codec import Codec
-from can_io.faulty_bus import FaultyBus, FrameFault, wrap_buses
-from can_io.lockstep import LockstepConfig, LockstepPort
+from can_io.faulty_bus import FrameFault
+from can_io.lockstep import LockstepConfig
+from can_io.node_io import NodeIo
 from can_io.service_support import (
-    log_channel_of,
-    logged,
     override_buses,
-    own_echo_ids,
     read_toml,
     stop_on_signals,
-    without_echoes,
 )
-from can_io.trafficlog import TrafficLog
 from plant_sim.driver import metric_config
 from plant_sim.faults import PlantFaultInjector
 from plant_sim.metrics import ShiftMetrics, compute_metrics, first_engaged_s
@@ -310,30 +301,18 @@ class PlantService:
         )
         self.nodes = PlantNodes(self.codec, self.plant, scenario.drive(), nodes=config.nodes)
         self.nodes.faults = plant_faults
-        self._echo_ids = own_echo_ids(self.codec, config.nodes, config.buses)
-        self.buses = open_buses(config.buses)
-        # fault injection (tests, bench scenarios): what the plant sends passes a FaultyBus
-        self.faulty_buses: list[FaultyBus] = (
-            wrap_buses(self.buses, frame_faults, self.codec, lambda: self.now_s)
-            if frame_faults
-            else []
+        self.io = NodeIo(
+            self.codec,
+            config.nodes,
+            config.buses,
+            now_s=lambda: self.now_s,
+            lockstep=config.lockstep if config.time_mode == "lockstep" else None,
+            log_path=config.log_path,
+            log_channel=config.log_channel,
+            frame_faults=frame_faults,
         )
-        try:
-            self.router = FrameRouter(self.codec, self.buses)
-            self.log = (
-                TrafficLog(
-                    config.log_path,
-                    default_channel=config.log_channel or log_channel_of(config.buses),
-                )
-                if config.log_path is not None
-                else None
-            )
-        except Exception:
-            shutdown_buses(self.buses)
-            raise
-        self.port: LockstepPort | None = None
-        if config.time_mode == "lockstep":
-            self.port = LockstepPort(self.codec, list(config.nodes), self.buses, config.lockstep)
+        self.buses = self.io.buses
+        self.port = self.io.port
         self._tick_index = 0
         self._stopped = False
         self.overruns = 0
@@ -350,23 +329,11 @@ class PlantService:
             self.port.announce()
 
     def _tick(self, frames: list[can.Message], now_s: float, dt_s: float | None = None) -> None:
-        frames = without_echoes(frames, self._echo_ids)
-        if self.log is not None:
-            for frame in frames:
-                self._log(frame, now_s, sent=False)
-        self.nodes.receive(frames, now_s)
-        out = self.nodes.tick(now_s, dt_s)
-        if self.port is not None:
-            for frame in out:
-                frame.timestamp = now_s
-        self.router.send(out)
-        if self.log is not None:
-            for frame in out:
-                self._log(frame, now_s, sent=True)
+        def step(received: list[can.Message]) -> list[can.Message]:
+            self.nodes.receive(received, now_s)
+            return self.nodes.tick(now_s, dt_s)
 
-    def _log(self, frame: can.Message, now_s: float, *, sent: bool) -> None:
-        assert self.log is not None
-        self.log.write(logged(frame, now_s, lockstep=self.port is not None, sent=sent))
+        self.io.exchange(frames, now_s, step)
 
     def lockstep_tick(self) -> None:
         """One lockstep tick (see :mod:`can_io.lockstep`)."""
@@ -385,9 +352,7 @@ class PlantService:
         process) falls behind by the rest, counted in :attr:`lag_s`, instead of integrating ever
         longer steps with stale commands.
         """
-        frames: list[can.Message] = []
-        for bus in distinct_buses(self.buses):
-            frames.extend(receive_pending(bus))
+        frames = self.io.pending()
         if self._last_realtime_s is None:
             dt_s = 0.0
         else:
@@ -477,6 +442,4 @@ class PlantService:
         self.config.kpi_path.write_text(json.dumps({"shifts": rows}, indent=2) + "\n")
 
     def close(self) -> None:
-        if self.log is not None:
-            self.log.close()
-        shutdown_buses(self.buses)
+        self.io.close()

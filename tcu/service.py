@@ -26,25 +26,16 @@ import can
 
 from can_io.bus import (
     BusesConfig,
-    FrameRouter,
-    distinct_buses,
-    open_buses,
-    receive_pending,
-    shutdown_buses,
 )
 from can_io.codec import Codec
-from can_io.faulty_bus import FaultyBus, FrameFault, wrap_buses
-from can_io.lockstep import LockstepConfig, LockstepPort
+from can_io.faulty_bus import FrameFault
+from can_io.lockstep import LockstepConfig
+from can_io.node_io import NodeIo
 from can_io.service_support import (
-    log_channel_of,
-    logged,
     override_buses,
-    own_echo_ids,
     read_toml,
     stop_on_signals,
-    without_echoes,
 )
-from can_io.trafficlog import TrafficLog
 from tcu.clock import NS_PER_S, Clock, ManualClock, WallClock, apply_realtime
 from tcu.config import TcuConfig, TcuConfigError, config_from_mapping
 from tcu.node import NODE_NAME, HealthFigures, TcuNode
@@ -198,44 +189,29 @@ class TcuService:
             stats_window=calibration.scheduler.stats_window,
         )
         self.node = TcuNode(self.codec, calibration, health=self._health)
-        self._echo_ids = own_echo_ids(self.codec, [NODE_NAME], config.buses)
-        self.buses = open_buses(config.buses)
-        # fault injection (tests, bench scenarios): what this TCU sends passes a FaultyBus
-        self.faulty_buses: list[FaultyBus] = (
-            wrap_buses(self.buses, frame_faults, self.codec, self.now_s) if frame_faults else []
+        self.lost_peers: list[str] = []
+        self.io = NodeIo(
+            self.codec,
+            [NODE_NAME],
+            config.buses,
+            now_s=self.now_s,
+            lockstep=config.lockstep if config.time_mode == "lockstep" else None,
+            log_path=config.log_path,
+            log_channel=config.log_channel,
+            frame_faults=frame_faults,
+            on_peer_lost=self.lost_peers.append,
         )
-        try:
-            self.router = FrameRouter(self.codec, self.buses)
-            self.log = (
-                TrafficLog(
-                    config.log_path,
-                    default_channel=config.log_channel or log_channel_of(config.buses),
-                )
-                if config.log_path is not None
-                else None
-            )
-        except Exception:
-            shutdown_buses(self.buses)
-            raise
+        self.buses = self.io.buses
         try:
             self.records = ShiftRecorder(record_path) if record_path is not None else None
         except OSError as exc:
-            shutdown_buses(self.buses)
+            self.io.close()
             raise ServiceConfigError(f"service.records: cannot open {record_path}: {exc}") from None
-        self.port: LockstepPort | None = None
-        if config.time_mode == "lockstep":
-            self.port = LockstepPort(
-                self.codec,
-                [NODE_NAME],
-                self.buses,
-                config.lockstep,
-                on_peer_lost=self._peer_lost,
-            )
+        self.port = self.io.port
         self.on_phase = on_phase
         self.phase_changes: list[PhaseChange] = []
         self.fault_changes: list[tuple[float, FaultCode]] = []
         """(time, code) each time the fault code shown in TCU_Status changes."""
-        self.lost_peers: list[str] = []
         self._pending: list[can.Message] = []
         self._anchor_ns: int | None = None
         self._last_deadline_ns: int | None = None
@@ -259,9 +235,6 @@ class TcuService:
             worst_lateness_s=self.scheduler.lateness_max_ns / NS_PER_S,
         )
 
-    def _peer_lost(self, name: str) -> None:
-        self.lost_peers.append(name)
-
     # ----------------------------------------------------------------- the tick
     def _control_task(self, deadline_ns: int) -> None:
         if self._anchor_ns is None:
@@ -274,23 +247,15 @@ class TcuService:
         )
         self._last_deadline_ns = deadline_ns
         if self.port is None:
-            frames: list[can.Message] = []
-            for bus in distinct_buses(self.buses):
-                frames.extend(receive_pending(bus))
+            frames = self.io.pending()
         else:
             frames, self._pending = self._pending, []
-        frames = without_echoes(frames, self._echo_ids)
-        if self.log is not None:
-            for frame in frames:
-                self._log(frame, now_s, sent=False)
-        self.node.receive(frames, now_s)
-        out = self.node.tick(now_s, dt_s)
-        for frame in out:
-            frame.timestamp = now_s if self.port is not None else frame.timestamp
-        self.router.send(out)
-        if self.log is not None:
-            for frame in out:
-                self._log(frame, now_s, sent=True)
+
+        def step(received: list[can.Message]) -> list[can.Message]:
+            self.node.receive(received, now_s)
+            return self.node.tick(now_s, dt_s)
+
+        self.io.exchange(frames, now_s, step)
         phase = self.node.phase
         outputs = self.node.last_outputs
         if self.records is not None and outputs is not None:
@@ -303,10 +268,6 @@ class TcuService:
                 self.on_phase(change)
         if fault is not (self.fault_changes[-1][1] if self.fault_changes else FaultCode.NONE):
             self.fault_changes.append((now_s, fault))
-
-    def _log(self, frame: can.Message, now_s: float, *, sent: bool) -> None:
-        assert self.log is not None
-        self.log.write(logged(frame, now_s, lockstep=self.port is not None, sent=sent))
 
     def start(self) -> None:
         """Announce this node to its lockstep peers (no-op in real time)."""
@@ -350,12 +311,7 @@ class TcuService:
     def close(self) -> None:
         """Send the safe command frames once, flush the log, release the buses."""
         now_s = self.now_s()
-        safe = self.node.safe_stop_frames(now_s)
-        self.router.send(safe)
-        if self.log is not None:
-            for frame in safe:
-                self._log(frame, now_s, sent=True)
-            self.log.close()
+        self.io.send(self.node.safe_stop_frames(now_s), now_s)
         if self.records is not None:
             self.records.close()
-        shutdown_buses(self.buses)
+        self.io.close()
