@@ -41,8 +41,8 @@ from benchmarks.report import (
     result_json,
     single,
 )
-from tcu.clock import WallClock, apply_realtime, release_gc
-from tcu.scheduler import Scheduler
+from can_io.clock import WallClock, apply_realtime, release_gc
+from can_io.scheduler import Scheduler
 
 PERIOD_S = 0.001
 DEFAULT_SPIN_US = 200.0

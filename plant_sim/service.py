@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -38,10 +37,12 @@ import can
 from can_io.bus import (
     BusesConfig,
 )
+from can_io.clock import NS_PER_S, WallClock
 from can_io.codec import Codec
 from can_io.faulty_bus import FrameFault
 from can_io.lockstep import LockstepConfig
 from can_io.node_io import NodeIo
+from can_io.scheduler import Scheduler
 from can_io.service_support import (
     override_buses,
     read_toml,
@@ -315,7 +316,7 @@ class PlantService:
         self.port = self.io.port
         self._tick_index = 0
         self._stopped = False
-        self.overruns = 0
+        self.scheduler: Scheduler | None = None  # real time only
         self.lag_s = 0.0
         """Wall time the real-time plant could not simulate (see :meth:`realtime_tick`)."""
         self._last_realtime_s: float | None = None
@@ -366,38 +367,42 @@ class PlantService:
     def run(self, duration_s: float | None = None) -> None:
         """Run until the duration or SIGINT/SIGTERM."""
         duration_s = duration_s if duration_s is not None else self.config.duration_s
-        ticks = None if duration_s is None else round(duration_s / TICK_S)
         with stop_on_signals(self.request_stop):
             if self.port is not None:
+                ticks = None if duration_s is None else round(duration_s / TICK_S)
                 self.start()
                 while not self._stopped and (ticks is None or self._tick_index < ticks):
                     self.lockstep_tick()
             else:
-                self._run_realtime(ticks)
+                self._run_realtime(duration_s)
 
-    def _run_realtime(self, ticks: int | None) -> None:
-        # absolute deadlines (no drift), coarse sleep then a short spin; a late tick is not
-        # repeated: the plant integrates the real elapsed time, so it stays in real time
-        start_ns = time.perf_counter_ns()
-        period_ns = round(TICK_S * 1e9)
-        k = 0
-        while not self._stopped and (ticks is None or k < ticks):
-            deadline_ns = start_ns + k * period_ns
-            remaining_ns = deadline_ns - time.perf_counter_ns()
-            if remaining_ns > 200_000:
-                time.sleep((remaining_ns - 200_000) / 1e9)
-            while time.perf_counter_ns() < deadline_ns:
-                pass
-            now_ns = time.perf_counter_ns()
-            self.realtime_tick((now_ns - start_ns) / 1e9)
-            k += 1
-            behind = (time.perf_counter_ns() - start_ns) // period_ns
-            if behind > k:
-                self.overruns += 1
-                k = int(behind)
+    def _run_realtime(self, duration_s: float | None) -> None:
+        # the fixed-rate executive the TCU runs on; a late tick is not repeated (its overrun
+        # policy "skip"): the plant integrates the real elapsed time, so it stays in real time
+        clock = WallClock()
+        scheduler = Scheduler(clock, TICK_S, overrun_policy="skip")
+        self.scheduler = scheduler
+        start_ns = clock.now_ns()
+
+        def plant_task(_deadline_ns: int) -> None:
+            if self._stopped:
+                scheduler.stop()
+                return
+            self.realtime_tick((clock.now_ns() - start_ns) / NS_PER_S)
+
+        scheduler.add_task("plant", TICK_S, plant_task)
+        scheduler.run(duration_s=duration_s)
+
+    @property
+    def overruns(self) -> int:
+        """Real-time ticks that ended after the next one was due."""
+        return self.scheduler.overruns if self.scheduler is not None else 0
 
     def request_stop(self) -> None:
+        """Ask the loop to end after the current tick (signal-safe)."""
         self._stopped = True
+        if self.scheduler is not None:
+            self.scheduler.stop()
 
     def shift_results(self) -> list[ShiftResult]:
         """KPIs of every shift the driver requested, each from its request to the next one."""

@@ -1,10 +1,10 @@
 """The TCU service: buses, the fixed-rate scheduler and :class:`~tcu.node.TcuNode`, in one of
 two time modes with the same code.
 
-* ``realtime``: a :class:`~tcu.clock.WallClock` drives the scheduler at the base period; each
+* ``realtime``: a :class:`~can_io.clock.WallClock` drives the scheduler at the base period; each
   control tick reads whatever frames have arrived, runs the node and sends what is due. This
   is how the TCU runs against hardware or a free-running plant on a HIL rig.
-* ``lockstep``: a :class:`~tcu.clock.ManualClock` drives the same scheduler; before each tick
+* ``lockstep``: a :class:`~can_io.clock.ManualClock` drives the same scheduler; before each tick
   the :class:`~can_io.lockstep.LockstepPort` waits until every peer finished the previous tick
   and hands over exactly the frames they sent in it. Simulated time advances one base period
   per tick, so a run is reproducible bit for bit whatever the machine speed.
@@ -27,20 +27,20 @@ import can
 from can_io.bus import (
     BusesConfig,
 )
+from can_io.clock import NS_PER_S, Clock, ManualClock, WallClock, apply_realtime
 from can_io.codec import Codec
 from can_io.faulty_bus import FrameFault
 from can_io.lockstep import LockstepConfig
 from can_io.node_io import NodeIo
+from can_io.scheduler import Scheduler
 from can_io.service_support import (
     override_buses,
     read_toml,
     stop_on_signals,
 )
-from tcu.clock import NS_PER_S, Clock, ManualClock, WallClock, apply_realtime
 from tcu.config import TcuConfig, TcuConfigError, config_from_mapping
 from tcu.node import NODE_NAME, HealthFigures, TcuNode
 from tcu.records import ShiftRecorder
-from tcu.scheduler import Scheduler
 from tcu.types import FaultCode, ShiftPhase
 
 TIME_MODES = ("realtime", "lockstep")

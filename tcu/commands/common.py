@@ -11,7 +11,7 @@ if TYPE_CHECKING:
     import can
 
     from can_io.codec import Codec
-    from tcu.scheduler import SchedulerStats
+    from can_io.scheduler import SchedulerStats
 
 # a real-time run whose ticks came this late missed the 1 ms deadlines the input timeouts
 # (10 cycles of the 1 ms messages) are sized for

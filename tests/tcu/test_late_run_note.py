@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from can_io.scheduler import SchedulerStats
 from tcu.commands.common import late_run_note
-from tcu.scheduler import SchedulerStats
 
 ON_TIME = SchedulerStats(
     ticks=1000,

@@ -27,7 +27,7 @@ from array import array
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from tcu.clock import NS_PER_S, Clock
+from can_io.clock import NS_PER_S, Clock
 
 TaskCallback = Callable[[int], None]
 OVERRUN_POLICIES = ("skip", "resync")

@@ -6,8 +6,8 @@ import itertools
 
 import pytest
 
-from tcu.clock import ManualClock, WallClock, apply_realtime
-from tcu.scheduler import Scheduler
+from can_io.clock import ManualClock, WallClock, apply_realtime
+from can_io.scheduler import Scheduler
 
 MS = 1_000_000
 
