@@ -11,8 +11,12 @@ from collections.abc import Callable
 import can
 
 from can_io.codec import Codec
-from tcu.cli import UserError
-from tcu.commands.common import add_bus_options, open_tester_bus, send_tester_frame
+from tcu.commands.common import (
+    add_bus_options,
+    check_wait,
+    open_tester_bus,
+    send_tester_frame,
+)
 from tcu.sequencer.sequencer import TRANSIENT_CODES
 from tcu.types import FaultCode
 
@@ -30,8 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if not args.wait >= 0:
-        raise UserError(f"--wait must be at least 0 s, got {args.wait}")
+    check_wait(args.wait)
     channel, codec, bus = open_tester_bus(args)
     try:
         frame = codec.encode("TESTER_ClearFaults", {"ClearLatchedFaults": 1})

@@ -4,8 +4,11 @@ the bus a tester command sends on."""
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 from typing import TYPE_CHECKING
+
+from can_io.command_line import UserError
 
 if TYPE_CHECKING:
     import can
@@ -16,6 +19,12 @@ if TYPE_CHECKING:
 # a real-time run whose ticks came this late missed the 1 ms deadlines the input timeouts
 # (10 cycles of the 1 ms messages) are sized for
 LATE_TICK_S = 0.005
+
+
+def check_wait(wait_s: float) -> None:
+    """``--wait S``: a finite number of seconds, 0 or more (NaN would wait for ever)."""
+    if not (math.isfinite(wait_s) and wait_s >= 0.0):
+        raise UserError(f"--wait must be a number of seconds, 0 or more, got {wait_s}")
 
 
 def add_bus_options(parser: argparse.ArgumentParser) -> None:
@@ -47,7 +56,6 @@ def open_tester_bus(args: argparse.Namespace) -> tuple[str, Codec, can.BusABC]:
     bus is refused, since no TCU in another process hears it."""
     from can_io.bus import BusOpenError, open_bus
     from can_io.codec import Codec, ContractError
-    from tcu.cli import UserError
     from tcu.service import ServiceConfigError, load_service_config, with_bus_overrides
 
     try:
@@ -85,8 +93,6 @@ def late_run_note(stats: SchedulerStats, rx_faults: int, base_period_s: float) -
 def send_tester_frame(bus: can.BusABC, channel: str, frame: can.Message, what: str) -> None:
     """Send one tester frame, saying so; a send that fails is a one-line error."""
     import can
-
-    from tcu.cli import UserError
 
     try:
         bus.send(frame, timeout=1.0)

@@ -10,7 +10,12 @@ from dataclasses import dataclass
 import can
 
 from can_io.codec import Codec
-from tcu.commands.common import add_bus_options, open_tester_bus, send_tester_frame
+from tcu.commands.common import (
+    add_bus_options,
+    check_wait,
+    open_tester_bus,
+    send_tester_frame,
+)
 from tcu.types import FaultCode, ShiftPhase
 
 # after the first report of the gear: how long IN_GEAR must hold without a fault code for the
@@ -34,6 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_wait(args.wait)
     channel, codec, bus = open_tester_bus(args)
     try:
         frame = codec.encode("TESTER_ShiftRequest", {"RequestedGear": args.gear})

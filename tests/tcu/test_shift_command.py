@@ -66,3 +66,16 @@ def test_the_in_process_virtual_bus_is_refused_in_one_line(capsys) -> None:
     err = capsys.readouterr().err.strip()
     assert "reaches only this process" in err
     assert len(err.splitlines()) == 1
+
+
+@pytest.mark.parametrize("command", [["shift", "2"], ["clear-faults"]])
+@pytest.mark.parametrize("wait", ["nan", "inf", "-1"])
+def test_a_wait_that_is_no_number_of_seconds_is_refused_before_the_bus_opens(
+    capsys: pytest.CaptureFixture[str], command: list[str], wait: str
+) -> None:
+    # a NaN deadline would never pass: the command would wait for ever
+    assert tcu_main([*command, "--interface", "virtual", "--wait", wait]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"tcu {command[0]}: error: --wait must be a number of seconds, 0 or more, " + (
+        f"got {float(wait)}"
+    )
