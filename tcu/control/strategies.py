@@ -25,7 +25,7 @@ import math
 from collections.abc import Callable
 from typing import Protocol
 
-from tcu.config import (
+from tcu.config_strategy import (
     ConstantForceConfig,
     DualPiConfig,
     ForceProfileConfig,
