@@ -144,19 +144,19 @@ MUTANTS = (
     ),
     Mutant(
         "frozen_breakaway_never_seen",
-        "tcu/sequencer/sequencer.py",
+        "tcu/sequencer/actuator_checks.py",
         "            self.sleeve_broke_away = True",
         "            pass",
     ),
     Mutant(
         "frozen_dead_stop_never_seen",
-        "tcu/sequencer/sequencer.py",
+        "tcu/sequencer/actuator_checks.py",
         "return travelled_m > cfg.frozen_position_dead_stop_travel * abs(v0_m_s) * span_s",
         "return False",
     ),
     Mutant(
         "frozen_free_force_counted_as_at_the_end_stop",
-        "tcu/sequencer/sequencer.py",
+        "tcu/sequencer/actuator_checks.py",
         "cfg.frozen_position_free_force_min_n if free else cfg.frozen_position_force_min_n",
         "cfg.frozen_position_force_min_n",
     ),
@@ -274,13 +274,13 @@ MUTANTS = (
     ),
     Mutant(
         "frozen_position_check_never_fires",
-        "tcu/sequencer/sequencer.py",
+        "tcu/sequencer/actuator_checks.py",
         "return self.frozen_frames >= 2 and self.frozen_impulse_n_s >= needed_n_s",
         "return self.frozen_frames >= 2 and self.frozen_impulse_n_s >= 1e9",
     ),
     Mutant(
         "reported_force_check_never_fires",
-        "tcu/sequencer/sequencer.py",
+        "tcu/sequencer/actuator_checks.py",
         "return self.force_excess_s >= cfg.force_excess_time_s - TIME_EPS_S",
         "return self.force_excess_s >= 1000.0",
     ),
@@ -385,6 +385,7 @@ def main(argv: list[str] | None = None) -> int:
         nargs="*",
         default=[
             "tests/tcu/test_tcu_core.py",
+            "tests/tcu/test_actuator_checks.py",
             "tests/tcu/test_tcu_guard.py",
             "tests/tcu/test_force_echo.py",
             "tests/tcu/test_tooth_butt.py",

@@ -779,19 +779,19 @@ def test_no_closed_loop_force_on_a_position_older_than_its_age_limit() -> None:
 def test_a_reading_that_comes_to_rest_without_slowing_down_is_a_dead_stop(
     travelled_m: float, dead_stop: bool
 ) -> None:
-    seq = core_sequencer()
+    checks = core_sequencer().actuator_checks
     x0_m, v0_m_s = -0.0065, 0.5  # leaving gear 1 towards neutral
-    seq._frozen_last_reading = (x0_m, v0_m_s)
-    seq._frozen_since_reading_s = 0.001
-    assert seq._stopped_without_slowing(x0_m + travelled_m) is dead_stop
+    checks._frozen_last_reading = (x0_m, v0_m_s)
+    checks._frozen_since_reading_s = 0.001
+    assert checks.stopped_without_slowing(x0_m + travelled_m) is dead_stop
 
 
 def test_a_slow_sleeve_coming_to_rest_is_never_a_dead_stop() -> None:
-    seq = core_sequencer()
-    v0_m_s = 0.9 * seq.config.sequencer.frozen_position_dead_stop_speed_m_s
-    seq._frozen_last_reading = (-0.0065, v0_m_s)
-    seq._frozen_since_reading_s = 0.001
-    assert not seq._stopped_without_slowing(-0.0065 + v0_m_s * 0.001)
+    checks = core_sequencer().actuator_checks
+    v0_m_s = 0.9 * checks.config.sequencer.frozen_position_dead_stop_speed_m_s
+    checks._frozen_last_reading = (-0.0065, v0_m_s)
+    checks._frozen_since_reading_s = 0.001
+    assert not checks.stopped_without_slowing(-0.0065 + v0_m_s * 0.001)
 
 
 def core_sequencer() -> Sequencer:
@@ -810,10 +810,15 @@ def test_a_sleeve_rattling_between_the_rings_may_reverse_within_a_frame(
     x0_m: float, x1_m: float, implausible: bool
 ) -> None:
     core = TcuCore()
-    seq = core.sequencer
-    seq._enter(P.DISENGAGE)
+    checks = core.sequencer.actuator_checks
     base = ToyPlant().inputs()
     first = dataclasses.replace(base, sleeve_position_m=x0_m, sleeve_velocity_m_s=2.8)
     second = dataclasses.replace(base, sleeve_position_m=x1_m, sleeve_velocity_m_s=3.0)
-    assert not seq._position_step_implausible(first, core.validity(first), 0.001)
-    assert seq._position_step_implausible(second, core.validity(second), 0.001) is implausible
+
+    def step_implausible(inputs: TcuInputs) -> bool:
+        return checks.position_step_implausible(
+            P.DISENGAGE, False, inputs, core.validity(inputs), 0.001
+        )
+
+    assert not step_implausible(first)
+    assert step_implausible(second) is implausible
