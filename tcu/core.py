@@ -27,9 +27,11 @@ from tcu.control.driveline import (
     TorqueShaper,
     damping_torque_nm,
     lash_damping_torque_nm,
+    shift_ramp_time_s,
     torque_rate_limit_nm_s,
 )
 from tcu.control.speed_sync import (
+    EngageAssist,
     SpeedSyncController,
     SpeedSyncLaw,
     TimeOptimalSpeedSync,
@@ -61,10 +63,7 @@ _SLEEVE_SPEED_LIMIT_M_S = 10.0  # far beyond any shift; larger values are decodi
 
 
 def _finite(*values: float) -> bool:
-    try:
-        return all(math.isfinite(v) for v in values)
-    except TypeError:
-        return False
+    return all(math.isfinite(v) for v in values)  # no number: TypeError, caught by validity
 
 
 class TcuCore:
@@ -109,10 +108,7 @@ class TcuCore:
         self.seen_pushes = 0
         self.butt_torque_nm = cfg.tooth_butt.torque_nm
         self.residual_min_rad_s = cfg.speed_sync.residual_min_rad_s
-        self.engage_kp_nm_per_rad_s = cfg.speed_sync.engage_kp_nm_per_rad_s
-        self.engage_torque_max_nm = cfg.speed_sync.engage_torque_max_nm
-        self.engage_deadband_rad_s = cfg.speed_sync.engage_deadband_rad_s
-        self.assist_dw_rad_s: float | None = None  # last cycle's dw while the motor helped
+        self.engage_assist = EngageAssist(cfg.speed_sync)
         self.first_contact_m = cfg.geometry.first_contact_m
         self.assist_from_m = {
             Gear.GEAR_1: max(cfg.speed_sync.engage_assist_from_gear1_m, self.first_contact_m),
@@ -281,7 +277,7 @@ class TcuCore:
                 force_n = self.disengage_strategy.update(0.0, position_m, velocity_m_s, dt_s)
 
         if not assisting:
-            self.assist_dw_rad_s = None  # the rate of dw is taken only within one help
+            self.engage_assist.reset()  # the rate of dw is taken only within one help
 
         # --- EM torque
         if phase in _TORQUE_PHASES:
@@ -303,25 +299,16 @@ class TcuCore:
                     self.torque_command_nm = 0.0
                     speed_request_rad_s = (inputs.output_shaft_speed_rad_s + target_rad_s) * ratio
                     mode = MotorMode.SPEED
-        elif assisting and valid.inverter and valid.speed and self.engage_kp_nm_per_rad_s > 0.0:
+        elif assisting and valid.inverter and valid.speed and self.engage_assist.kp > 0.0:
             ratio = self.ratios.get(seq.target_gear)
             self.torque_command_nm = 0.0
             if ratio is not None:
                 dw = speed_difference_rad_s(
                     inputs.motor_speed_rad_s, ratio, inputs.output_shaft_speed_rad_s
                 )
-                previous_rad_s = self.assist_dw_rad_s
-                self.assist_dw_rad_s = dw
-                rate_rad_s2 = 0.0 if previous_rad_s is None else (dw - previous_rad_s) / dt_s
-                # the motor speed is up to its frame's age old and the torque acts a cycle
-                # on: where dw at its present rate crosses zero within that, help would
-                # push past synchronism (teeth that took the speed difference at once)
-                horizon_s = inputs.inverter_age_s + dt_s
-                crossing = (dw + rate_rad_s2 * horizon_s) * dw <= 0.0
-                limit_nm = self.engage_torque_max_nm
-                beyond_rad_s = 0.0 if crossing else max(0.0, abs(dw) - self.engage_deadband_rad_s)
-                assist_nm = -self.engage_kp_nm_per_rad_s * math.copysign(beyond_rad_s, dw)
-                self.torque_command_nm = max(-limit_nm, min(limit_nm, assist_nm))
+                self.torque_command_nm = self.engage_assist.torque_nm(
+                    dw, dt_s, inputs.inverter_age_s
+                )
                 mode = MotorMode.TORQUE
         elif butt_stage == "pulse" and valid.inverter and valid.speed:
             # give the dog gear a synchronisation residual back against the sleeve: it turns
@@ -471,15 +458,9 @@ class TcuCore:
             self.zero_torque_nm = 0.0
 
     def _ramp_time_s(self, torque_nm: float) -> float:
-        """How long the shift's S-curve takes between 0 and ``torque_nm`` in the gear the torque
-        goes through (its straight part plus the two corners)."""
+        """The shift's S-curve time from ``torque_nm`` in the gear the torque goes through."""
         ratio = self.ratios.get(self.sequencer.engaged_gear)
-        shaping = self.config.torque_shaping
-        if ratio is None or not math.isfinite(torque_nm):
-            return 0.0
-        rate_nm_s = torque_rate_limit_nm_s(self.config, ratio, shaping.shift_jerk_max_m_s3)
-        torque_nm = min(abs(torque_nm), self.torque_max_nm)
-        return torque_nm / rate_nm_s + 2.0 * shaping.jerk_rise_s
+        return 0.0 if ratio is None else shift_ramp_time_s(self.config, ratio, torque_nm)
 
     def _shaped_torque_nm(self, phase: ShiftPhase, goal_nm: float, dt_s: float) -> float:
         """The EM torque of a torque phase: the S-curve towards its goal, the motor side's

@@ -21,6 +21,17 @@ def torque_rate_limit_nm_s(config: TcuConfig, ratio: float, jerk_m_s3: float) ->
     )
 
 
+def shift_ramp_time_s(config: TcuConfig, ratio: float, torque_nm: float) -> float:
+    """How long the shift's S-curve takes between 0 and ``torque_nm`` (within the motor's
+    torque) through ``ratio``: its straight part plus the two corners (s; 0 for no number)."""
+    if not math.isfinite(torque_nm):
+        return 0.0
+    shaping = config.torque_shaping
+    rate_nm_s = torque_rate_limit_nm_s(config, ratio, shaping.shift_jerk_max_m_s3)
+    torque_nm = min(abs(torque_nm), config.limits.motor_torque_max_nm)
+    return torque_nm / rate_nm_s + 2.0 * shaping.jerk_rise_s
+
+
 class TorqueShaper:
     """A value that follows its goal as an S-curve: rate within ±``rate_max``, the rate itself
     changing at most ``rate_max / rise_s`` per second, arriving at the goal without overshoot.

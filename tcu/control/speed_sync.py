@@ -115,3 +115,33 @@ class TimeOptimalSpeedSync:
         step_nm = self.rate_nm_s * dt_s
         self.request_nm = max(self.request_nm - step_nm, min(self.request_nm + step_nm, goal_nm))
         return self.request_nm
+
+
+class EngageAssist:
+    """The motor's help in ENGAGE, once the sleeve is through to the synchronizer: it takes the
+    residual away with the synchronizer, -engage_kp·dw within ±engage_torque_max_nm (N·m,
+    rad/s), none within ``engage_deadband_rad_s`` of synchronism."""
+
+    def __init__(self, config: SpeedSyncConfig) -> None:
+        self.kp = config.engage_kp_nm_per_rad_s
+        self.limit_nm = config.engage_torque_max_nm
+        self.deadband_rad_s = config.engage_deadband_rad_s
+        self.last_dw_rad_s: float | None = None  # last cycle's dw within this help
+
+    def reset(self) -> None:
+        """The help ends: the rate of dw is taken only within one help."""
+        self.last_dw_rad_s = None
+
+    def torque_nm(self, dw_rad_s: float, dt_s: float, speed_age_s: float) -> float:
+        """The help's torque for dw measured ``speed_age_s`` ago."""
+        previous_rad_s = self.last_dw_rad_s
+        self.last_dw_rad_s = dw_rad_s
+        rate_rad_s2 = 0.0 if previous_rad_s is None else (dw_rad_s - previous_rad_s) / dt_s
+        # the motor speed is up to its frame's age old and the torque acts a cycle
+        # on: where dw at its present rate crosses zero within that, help would
+        # push past synchronism (teeth that took the speed difference at once)
+        horizon_s = speed_age_s + dt_s
+        crossing = (dw_rad_s + rate_rad_s2 * horizon_s) * dw_rad_s <= 0.0
+        beyond_rad_s = 0.0 if crossing else max(0.0, abs(dw_rad_s) - self.deadband_rad_s)
+        assist_nm = -self.kp * math.copysign(beyond_rad_s, dw_rad_s)
+        return max(-self.limit_nm, min(self.limit_nm, assist_nm))

@@ -168,8 +168,8 @@ MUTANTS = (
     ),
     Mutant(
         "assist_crossing_ignored",
-        "tcu/core.py",
-        "crossing = (dw + rate_rad_s2 * horizon_s) * dw <= 0.0",
+        "tcu/control/speed_sync.py",
+        "crossing = (dw_rad_s + rate_rad_s2 * horizon_s) * dw_rad_s <= 0.0",
         "crossing = False",
     ),
     Mutant(
@@ -293,9 +293,9 @@ MUTANTS = (
     # ---- the motor's help in ENGAGE (tcu/core.py, tcu/safety/guard.py)
     Mutant(
         "engage_assist_widens_the_speed_difference",
-        "tcu/core.py",
-        "assist_nm = -self.engage_kp_nm_per_rad_s * math.copysign(beyond_rad_s, dw)",
-        "assist_nm = self.engage_kp_nm_per_rad_s * math.copysign(beyond_rad_s, dw)",
+        "tcu/control/speed_sync.py",
+        "assist_nm = -self.kp * math.copysign(beyond_rad_s, dw_rad_s)",
+        "assist_nm = self.kp * math.copysign(beyond_rad_s, dw_rad_s)",
     ),
     Mutant(
         "engage_assist_never_given",
