@@ -47,7 +47,7 @@ PLANT_SIM_COMMANDS: tuple[Command, ...] = (
     *(command for command in plant_sim.cli.COMMANDS if command.name != "experiment"),
     Command(
         "tune",
-        "cosim.tune",
+        "cosim.tune_command",
         "tune a shift-force strategy of the TCU over a distribution of conditions "
         "(differential evolution); writes a TCU calibration TOML",
         simulator=True,

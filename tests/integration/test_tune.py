@@ -1,4 +1,4 @@
-"""Robust tuning of a shift-force strategy (cosim.tune): objective, resume, the calibration it
+"""Robust tuning of a shift-force strategy (cosim/tune*.py): objective, resume, the calibration it
 writes, and that calibration over the bus."""
 
 from __future__ import annotations
@@ -10,13 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import tune
+from cosim import tune, tune_report, tune_space
 from cosim.cli import plant_sim_main
 from cosim.offline import run_offline
 from cosim.run import CosimScenario, run_cosim
 from plant_sim.params import load_params
 from plant_sim.sweep_store import ResultStore
-from tcu.config import TcuConfig, TcuConfigError, load_config
+from tcu.config import TcuConfig, TcuConfigError, config_from_mapping, load_config
 
 
 def _run(jerk: float, t_s: float, engaged: bool = True) -> dict:
@@ -65,45 +65,45 @@ def test_the_nominal_point_carries_its_share_and_is_timed_against_constant_force
 
 def test_the_p95_counts_a_missed_engagement_as_the_worst_jerk() -> None:
     engaged = [_run(float(j), 0.1) for j in range(1, 101)]
-    assert tune.p95_jerk(engaged) == pytest.approx(np.percentile(range(1, 101), 95))
+    assert tune_report.p95_jerk(engaged) == pytest.approx(np.percentile(range(1, 101), 95))
     # misses (their jerk is low: they never reached the dog slots) count as the worst: four
     # in 100 push the percentile up, five make it infinite
     four = engaged[:96] + [_run(0.5, math.nan, False)] * 4
-    assert math.isfinite(tune.p95_jerk(four))
-    assert tune.p95_jerk(four) > tune.p95_jerk(engaged[:96])
-    assert tune.p95_jerk(engaged[:95] + [_run(0.5, math.nan, False)] * 5) == math.inf
-    assert math.isnan(tune.p95_jerk([]))
+    assert math.isfinite(tune_report.p95_jerk(four))
+    assert tune_report.p95_jerk(four) > tune_report.p95_jerk(engaged[:96])
+    assert tune_report.p95_jerk(engaged[:95] + [_run(0.5, math.nan, False)] * 5) == math.inf
+    assert math.isnan(tune_report.p95_jerk([]))
 
 
 def test_gains_outside_the_calibration_ranges_are_refused() -> None:
     with pytest.raises(TcuConfigError, match=r"strategy\.dual_pi\.velocity_limit_m_s"):
-        tune.with_gains(TcuConfig(), "dual-pi", {"velocity_limit_m_s": 50.0})
+        tune_space.with_gains(TcuConfig(), "dual-pi", {"velocity_limit_m_s": 50.0})
 
 
 def test_the_force_profile_is_searched_at_the_calibrations_breakpoints() -> None:
     base = TcuConfig()
-    section, bounds = tune.searched("force-profile", base)
+    section, bounds = tune_space.searched("force-profile", base)
     assert section == "force_profile"
     assert list(bounds) == [
         f"force_n[{i}]" for i in range(len(base.strategy.force_profile.travel_mm))
     ]
     assert all(b.lo == 0.0 and b.hi == base.limits.shift_force_max_n for b in bounds.values())
-    shaped = tune.with_gains(base, "force-profile", {"force_n[0]": 120.0, "force_n[9]": 40.0})
+    shaped = tune_space.with_gains(base, "force-profile", {"force_n[0]": 120.0, "force_n[9]": 40.0})
     assert shaped.strategy.force_profile.force_n[0] == 120.0
     assert shaped.strategy.force_profile.force_n[9] == 40.0
     assert shaped.strategy.force_profile.force_n[1:9] == base.strategy.force_profile.force_n[1:9]
-    assert tune.gains_of_calibration(shaped, "force-profile")["force_n[9]"] == 40.0
+    assert tune_space.gains_of_calibration(shaped, "force-profile")["force_n[9]"] == 40.0
     # a calibration with other breakpoints is searched at those
-    three = tune.config_from_mapping(
+    three = config_from_mapping(
         {"strategy": {"force_profile": {"travel_mm": [0, 4, 9], "force_n": [1, 2, 3]}}}
     )
-    assert list(tune.searched("force-profile", three)[1]) == [
+    assert list(tune_space.searched("force-profile", three)[1]) == [
         "force_n[0]",
         "force_n[1]",
         "force_n[2]",
     ]
     with pytest.raises(TcuConfigError, match=r"strategy\.force_profile\.force_n\[2\] = 5000"):
-        tune.with_gains(three, "force-profile", {"force_n[2]": 5000.0})
+        tune_space.with_gains(three, "force-profile", {"force_n[2]": 5000.0})
 
 
 def test_conditions_cover_their_ranges_and_apply_to_the_plant() -> None:
@@ -226,10 +226,10 @@ def test_the_shipped_tuned_profile_does_what_the_model_results_page_reports() ->
     base = TcuConfig()
     params = load_params()
     with tune.Evaluator(workers=2) as evaluator:
-        nominal, validation = tune.acceptance_runs(
+        nominal, validation = tune_report.acceptance_runs(
             "force-profile", tuned, base, params, evaluator, validate=200, seed=1
         )
-    report = tune.acceptance_report(nominal, validation)
+    report = tune_report.acceptance_report(nominal, validation)
     nominal_runs = report["nominal"]
     assert nominal_runs["tuned"]["t_s_s"] <= nominal_runs["constant"]["t_s_s"], nominal_runs
     assert (
