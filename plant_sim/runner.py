@@ -3,6 +3,7 @@ cluster. Results are handed over as they finish, so callers can store each one a
 
 from __future__ import annotations
 
+import signal
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -95,7 +96,9 @@ def run_each(
         # inside the try: a Ctrl-C while the pool starts its workers (the first submits spawn
         # them) must stop them too, or the interpreter's exit waits for them for ever
         if pool is None:
-            pool = ProcessPoolExecutor(max_workers=min(workers, len(items)))
+            pool = ProcessPoolExecutor(
+                max_workers=min(workers, len(items)), initializer=_leave_interrupts_to_the_parent
+            )
         for index, item in enumerate(items):
             futures[pool.submit(fn, item)] = index
         for future in as_completed(futures):
@@ -109,6 +112,13 @@ def run_each(
             future.cancel()
         if own and pool is not None:
             pool.shutdown(cancel_futures=True)
+
+
+def _leave_interrupts_to_the_parent() -> None:
+    """A worker's start: Ctrl-C on a terminal reaches every process of its group, but only the
+    parent acts on it (it kills the workers and says what it kept); a worker left to it would
+    print its KeyboardInterrupt's traceback on the terminal first."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _stop_workers(pool: ProcessPoolExecutor) -> None:
