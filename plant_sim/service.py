@@ -323,6 +323,10 @@ class PlantService:
 
     @property
     def now_s(self) -> float:
+        """Service time (s): the ticks done in lockstep, the last tick's wall time in real time
+        (where a late tick is not repeated, so the ticks undercount it)."""
+        if self._last_realtime_s is not None:
+            return self._last_realtime_s
         return self._tick_index * TICK_S
 
     def start(self) -> None:

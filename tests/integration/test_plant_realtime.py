@@ -20,6 +20,7 @@ def test_a_stalled_plant_falls_behind_instead_of_taking_a_long_step() -> None:
         plant.realtime_tick(0.501)  # the process stalled for half a second
         assert plant.plant.time_s == pytest.approx(0.001 + REALTIME_STEP_MAX_S)
         assert plant.lag_s == pytest.approx(0.5 - REALTIME_STEP_MAX_S)
+        assert plant.now_s == 0.501  # the wall time, not the three ticks' 3 ms
         plant.realtime_tick(0.502)
         assert plant.plant.time_s == pytest.approx(0.002 + REALTIME_STEP_MAX_S)
     finally:
