@@ -39,7 +39,8 @@ from tcu.control.speed_sync import (
 )
 from tcu.control.strategies import ForceStrategy, make_disengage_strategy, make_strategy
 from tcu.safety.guard import Command, Measured, OutputGuard
-from tcu.sequencer.sequencer import Sequencer, Validity, gear_from_position
+from tcu.sequencer.readings import Validity, gear_from_position
+from tcu.sequencer.sequencer import Sequencer
 from tcu.types import (
     ActuatorState,
     FaultCode,
@@ -231,13 +232,13 @@ class TcuCore:
         )
         if seq.phase_entries != self.seen_entries:
             self.seen_entries = seq.phase_entries
-            self.seen_pushes = seq.push_count
+            self.seen_pushes = seq.tooth_butt.push_count
             self._on_phase_entry(phase, before, inputs, valid)
-        elif seq.push_count != self.seen_pushes:
+        elif seq.tooth_butt.push_count != self.seen_pushes:
             # a tooth butt resolved: the engagement pushes again from the measured state
-            self.seen_pushes = seq.push_count
+            self.seen_pushes = seq.tooth_butt.push_count
             self._on_phase_entry(phase, phase, inputs, valid)
-        butt_stage = seq.butt_stage if phase is P.ENGAGE else None
+        butt_stage = seq.tooth_butt.stage if phase is P.ENGAGE else None
 
         assisting = False  # the EM takes the residual away with the synchronizer
         position_m = inputs.sleeve_position_m
@@ -268,7 +269,7 @@ class TcuCore:
                     force_n = 0.0  # tooth on tooth: relieved while the dog gear is turned
                 else:
                     force_n = self.engage_strategy.update(target_m, position_m, velocity_m_s, dt_s)
-                    if seq.push_boost and force_n * target_m > 0.0:
+                    if seq.tooth_butt.push_boost and force_n * target_m > 0.0:
                         force_n = math.copysign(max(abs(force_n), self.stall_push_force_n), force_n)
                     along_m = position_m * math.copysign(1.0, target_m)
                     reached = along_m >= self.assist_from_m.get(seq.target_gear, math.inf)
@@ -316,7 +317,7 @@ class TcuCore:
             # second attempt the other way (a guide ring at its limiter turns only back)
             ratio = self.ratios.get(seq.target_gear)
             target_rad_s = seq.sync_target_rad_s(inputs, valid)
-            if seq.butt_reversed:
+            if seq.tooth_butt.reversed:
                 target_rad_s = -target_rad_s  # that way the teeth did not turn apart
             if ratio is not None and math.isfinite(target_rad_s):
                 dw = speed_difference_rad_s(

@@ -17,7 +17,7 @@ from tcu.commands.common import (
     open_tester_bus,
     send_tester_frame,
 )
-from tcu.sequencer.sequencer import TRANSIENT_CODES
+from tcu.sequencer.table import TRANSIENT_CODES
 from tcu.types import FaultCode
 
 

@@ -14,7 +14,7 @@ from tcu.sequencer.force_echo import ForceEcho
 from tcu.types import TIME_EPS_S, ShiftPhase, TcuInputs
 
 if TYPE_CHECKING:
-    from tcu.sequencer.sequencer import Validity
+    from tcu.sequencer.readings import Validity
 
 P = ShiftPhase
 # phases in which the shift force moves a free sleeve (no blocker holds it back)

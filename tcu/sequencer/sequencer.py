@@ -12,11 +12,14 @@ through, so a shift request still gets its answer (rejected) while an input is i
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 from tcu.config import TcuConfig
 from tcu.sequencer.actuator_checks import ActuatorChecks
-from tcu.sequencer.table import Action, Event, Reaction, reaction_for
+from tcu.sequencer.plausibility import SensorPlausibility
+from tcu.sequencer.readings import Validity, gear_from_position
+from tcu.sequencer.synchronism import sync_target_rad_s, synchronised
+from tcu.sequencer.table import TRANSIENT_CODES, Action, Event, Reaction, reaction_for
+from tcu.sequencer.tooth_butt import ToothButt
 from tcu.types import (
     TIME_EPS_S,
     ActuatorState,
@@ -31,44 +34,6 @@ from tcu.types import (
 P = ShiftPhase
 
 _SHIFTING = frozenset({P.TORQUE_REDUCTION, P.DISENGAGE, P.SPEED_SYNC, P.ENGAGE, P.TORQUE_RESTORE})
-# phases in which the engaged gear is known and must match the sleeve position and the speeds
-_IN_GEAR_PHASES = frozenset({P.IN_GEAR, P.TORQUE_REDUCTION, P.TORQUE_RESTORE})
-
-TRANSIENT_CODES = frozenset(
-    {FaultCode.GUARD_LIMITED, FaultCode.SHIFT_REJECTED, FaultCode.TOOTH_BUTT}
-)
-OUTPUT_SPEED_STEP_MAX_RAD_S = 40.0
-"""Largest plausible change of the output-shaft speed between two TSM readings (1 ms apart;
-sized when they were 5 ms apart, which it still covers). The vehicle itself changes it by
-< 3 rad/s in 5 ms (30 m/s² at the wheels), but the light sleeve/hub/output shaft rings by up to
-14.5 rad/s per 5 ms when the sleeve leaves a gear (co-simulation, every strategy and
-synchronizer); 40 rad/s keeps a margin of 2.7 and still sees a speed signal lost above about
-2.7 m/s."""
-SENSOR_DISTRUST_CODES = frozenset({FaultCode.POSITION_IMPLAUSIBLE, FaultCode.SPEED_IMPLAUSIBLE})
-"""Codes after which a sensor is not trusted until ``clear_faults``: no further shift (a
-synchronisation or engagement on a wrong position or speed is not safe), and after a position
-fault no closed-loop force (see :attr:`Sequencer.position_distrusted`)."""
-
-
-@dataclass(frozen=True, slots=True)
-class Validity:
-    """Input groups the core found usable this cycle (flag set and values finite, in range)."""
-
-    actuator: bool
-    inverter: bool
-    speed: bool
-    vehicle: bool
-
-
-def gear_from_position(position_m: float, engaged_threshold_m: float, neutral_m: float) -> Gear:
-    """Gear seen from the sleeve position (x < 0 towards gear 1)."""
-    if position_m <= -engaged_threshold_m:
-        return Gear.GEAR_1
-    if position_m >= engaged_threshold_m:
-        return Gear.GEAR_2
-    if -neutral_m <= position_m <= neutral_m:
-        return Gear.NEUTRAL
-    return Gear.UNKNOWN
 
 
 class Sequencer:
@@ -101,6 +66,7 @@ class Sequencer:
         self.aborting = False
         self.neutral_confirmed = False
         self.latched_fault = FaultCode.NONE
+        # a sensor not trusted after its implausibility, until clear_faults (no shift, no loop)
         self.position_distrusted = False
         self.speed_distrusted = False
         self.transient_fault = FaultCode.NONE
@@ -117,34 +83,16 @@ class Sequencer:
         # phases' ramps take as long as the torque they start from needs (set by the core)
         self.budget_allowance_s = 0.0
         self.sync_lost_s = 0.0
-        self.implausible_s = 0.0
+        # the position and speed readings against the gear (SPEED/POSITION_IMPLAUSIBLE)
+        self.plausibility = SensorPlausibility(config)
         # whether SAC_Status tells the truth (frozen, late, ahead of the commands, jumping)
         self.actuator_checks = ActuatorChecks(config)
         # time SAC_Status has been valid without a break (s), for the resume hold
         self.actuator_valid_s = 0.0
-        self.speed_jumped = False
-        self._last_output_speed_rad_s: float | None = None
         self.last_events: list[Event] = []
         self._position_m = 0.0
-        # tooth butt (see _tooth_butt): resolutions left in this ENGAGE, the time into the
-        # current one (None: pushing), the pushes begun (the core re-seeds the strategy on a
-        # change) and the stall watch: reference travel (m), time stalled, time stalled as a
-        # butt, and whether this push is boosted (stalled under a weak push)
-        self.butt_attempts_left = 0
-        self.butt_resolving_s: float | None = None
-        self.butt_count = 0
-        self.push_count = 0
-        self._stall_reference: float | None = None
-        self.stall_s = 0.0
-        self.butt_s = 0.0
-        self._butt_dw_rad_s = 0.0
-        # the butt being resolved was found with slip left in the target's sense
-        self.butt_through = False
-        self.push_boost = False
-        # the pulse's probe: dw at its start, whether dw has answered, pulses that did not
-        self._pulse_dw_rad_s: float | None = None
-        self._pulse_responded = False
-        self._coupled_pulses = 0
+        # tooth on tooth in ENGAGE: the stall watch and the resolution
+        self.tooth_butt = ToothButt(config)
 
     # ----------------------------------------------------------------- external requests
     def request(self, gear: ShiftRequest) -> None:
@@ -156,7 +104,7 @@ class Sequencer:
         self.latched_fault = FaultCode.NONE
         self.position_distrusted = False
         self.speed_distrusted = False
-        self.speed_jumped = False
+        self.plausibility.speed_jumped = False
         if self.phase is P.FAULT_LATCHED:
             self._enter(P.INIT)
 
@@ -263,14 +211,12 @@ class Sequencer:
         if not valid.vehicle:
             events.append((Event.VEHICLE_INVALID, FaultCode.VEHICLE_RX_INVALID))
 
-        self._watch_output_speed(inputs, valid)
-        implausible = self._implausibility(inputs, valid)
+        engaged_dw_rad_s = self.speed_difference_rad_s(inputs, valid, self.engaged_gear)
+        implausible = self.plausibility.check(
+            phase, self.engaged_gear, inputs, valid, engaged_dw_rad_s, dt_s
+        )
         if implausible is not none:
-            self.implausible_s += dt_s
-            if self.implausible_s >= cfg.sequencer.plausibility_debounce_s - TIME_EPS_S:
-                events.append((Event.PLAUSIBILITY_FAILED, implausible))
-        else:
-            self.implausible_s = 0.0
+            events.append((Event.PLAUSIBILITY_FAILED, implausible))
         # SAC_Status contradicting the force: not debounced by plausibility_debounce_s (a loop
         # on such a reading pushes the sleeve across neutral within it). The checks run every
         # cycle: they keep timers and the force model
@@ -327,22 +273,12 @@ class Sequencer:
             if settled and self.neutral_hold_s >= cfg.sequencer.neutral_hold_s - TIME_EPS_S:
                 events.append((Event.NEUTRAL_REACHED, none))
         elif phase is P.SPEED_SYNC:
-            dw = self.speed_difference_rad_s(inputs, valid, self.target_gear)
-            # synchronised: dw between the least residual and the target; a normal shift comes
-            # from beyond the target, a retry whose engagement took the residual away is brought
-            # back to it (engaging without it butts; NaN never syncs)
-            target = self.sync_target_rad_s(inputs, valid)
-            tolerance = cfg.speed_sync.tolerance_rad_s
-            if self.aborting:
-                # back to the old gear: the EM may be what failed, and that gear is about
-                # synchronous already; anything between it and the target will do
-                within = min(0.0, target) - tolerance < dw < max(0.0, target) + tolerance
-            else:
-                # the target's sense, at least the residual an engagement needs, at most the
-                # target (widened): a synchronisation that overshoots towards zero still counts
-                least = math.copysign(cfg.speed_sync.residual_min_rad_s, target)
-                beyond = math.copysign(abs(target) + tolerance, target)
-                within = min(least, beyond) <= dw <= max(least, beyond)
+            within = synchronised(
+                cfg.speed_sync,
+                self.speed_difference_rad_s(inputs, valid, self.target_gear),
+                self.sync_target_rad_s(inputs, valid),
+                self.aborting,
+            )
             self.sync_hold_s = self.sync_hold_s + dt_s if within else 0.0
             if within and self.sync_hold_s >= cfg.speed_sync.hold_s:
                 events.append((Event.SPEED_SYNCED, none))
@@ -350,13 +286,22 @@ class Sequencer:
             direction = self.target_direction
             engaged = (
                 valid.actuator
-                and self._engaged_in(position_m, self.target_gear)
+                and self.target_gear in self.ratios  # gear 1 or 2
+                and direction * position_m >= g.engaged_threshold_m
                 and direction * inputs.sleeve_velocity_m_s >= -cfg.sequencer.engaged_rebound_max_m_s
             )
             self.engaged_hold_s = self.engaged_hold_s + dt_s if engaged else 0.0
             if engaged and self.engaged_hold_s >= cfg.sequencer.engaged_hold_s - TIME_EPS_S:
                 events.append((Event.ENGAGED, none))
-            elif self._tooth_butt(inputs, valid, dt_s, force_command_n):
+            elif self.tooth_butt.detect(
+                direction,
+                position_m,
+                valid.actuator,
+                force_command_n,
+                self.speed_difference_rad_s(inputs, valid, self.target_gear),
+                self.sync_target_rad_s(inputs, valid),
+                dt_s,
+            ):
                 events.append((Event.TOOTH_BUTT, none))
             if self._sync_lost(inputs, valid, dt_s):
                 events.append((Event.SYNC_LOST, none))
@@ -417,110 +362,10 @@ class Sequencer:
         return inputs.motor_speed_rad_s / ratio - inputs.output_shaft_speed_rad_s
 
     def sync_target_rad_s(self, inputs: TcuInputs, valid: Validity) -> float:
-        """The speed difference (rad/s) the synchronisation aims at for the target gear.
-
-        ``speed_sync.residual_rad_s`` with the shift's natural sign: + towards gear 2, -
-        towards gear 1; both flipped when the output shaft turns backwards. NaN if unknown.
-        """
-        if not valid.speed or self.target_gear not in (Gear.GEAR_1, Gear.GEAR_2):
-            return math.nan
-        sign = self.target_direction
-        if inputs.output_shaft_speed_rad_s < 0.0:
-            sign = -sign
-        return sign * self.config.speed_sync.residual_rad_s
-
-    @property
-    def butt_stage(self) -> str | None:
-        """``"relief"`` or ``"pulse"`` while a tooth butt is being resolved, else None."""
-        if self.butt_resolving_s is None:
-            return None
-        return "relief" if self.butt_resolving_s < self.config.tooth_butt.relief_s else "pulse"
-
-    @property
-    def butt_reversed(self) -> bool:
-        """The current resolution turns the dog gear against the synchronisation target's
-        sense: every second attempt in an ENGAGE (the first way did not free the teeth), and
-        any attempt on a butt found with slip left in that sense (through synchronism)."""
-        alternate = (self.config.tooth_butt.attempts - self.butt_attempts_left) % 2 == 0
-        return self.butt_through or alternate
-
-    def _tooth_butt(
-        self, inputs: TcuInputs, valid: Validity, dt_s: float, force_command_n: float
-    ) -> bool:
-        """True when the sleeve stands tooth on tooth (``tooth_butt`` in the calibration).
-
-        A stall under less than ``force_min_n`` is not a butt: it sets ``push_boost`` (the core
-        then pushes with at least ``stall_push_force_n`` for the rest of the push). Also runs a
-        resolution in progress: when relief and pulse are over, a new push begins
-        (``push_count``) with a fresh stall watch.
-        """
-        tb = self.config.tooth_butt
-        if self.butt_resolving_s is not None:
-            self.butt_resolving_s += dt_s
-            pulse_s = self.butt_resolving_s - tb.relief_s
-            dw = self.speed_difference_rad_s(inputs, valid, self.target_gear)
-            if pulse_s <= 0.0 or self._pulse_dw_rad_s is None:
-                self._pulse_dw_rad_s = dw  # the speed difference the pulse starts from
-            elif abs(dw - self._pulse_dw_rad_s) >= tb.probe_speed_change_min_rad_s:
-                self._pulse_responded = True
-            coupled = pulse_s >= tb.probe_s - TIME_EPS_S and not self._pulse_responded
-            if coupled:
-                # the dog gear did not turn: it is coupled to the wheels (engaged, with a
-                # position reading that does not show it, or a ring at its limiter); after
-                # both senses failed no more pulses in this ENGAGE
-                self._coupled_pulses += 1
-                if self._coupled_pulses >= 2:
-                    self.butt_attempts_left = 0
-            elif self._pulse_responded:
-                self._coupled_pulses = 0
-            if coupled or self.butt_resolving_s >= tb.relief_s + tb.pulse_s - TIME_EPS_S:
-                self.butt_resolving_s = None
-                self.push_count += 1
-                self._restart_stall_watch()
-            return False
-        direction = self.target_direction
-        travel_m = direction * inputs.sleeve_position_m
-        reference = self._stall_reference
-        if (
-            not valid.actuator
-            or not direction * force_command_n > 0.0
-            or travel_m < self.config.geometry.first_contact_m
-            or reference is None
-            or abs(travel_m - reference) > tb.advance_m
-        ):
-            # moving, not pushed towards the target or not yet at a blocking position
-            self._stall_reference = travel_m
-            self.stall_s = 0.0
-            self.butt_s = 0.0
-            return False
-        self.stall_s += dt_s
-        if direction * force_command_n < tb.force_min_n:
-            # stalled under a weak push (a loop near its target, against friction in the
-            # slots): push firmly for the rest of this push, then judge
-            self.butt_s = 0.0
-            self.push_boost = self.push_boost or self.stall_s >= tb.stall_time_s - TIME_EPS_S
-            return False
-        dw = self.speed_difference_rad_s(inputs, valid, self.target_gear)
-        if (
-            self.butt_attempts_left <= 0
-            or not abs(dw) <= tb.speed_difference_max_rad_s
-            or self.butt_s == 0.0
-            or not abs(dw - self._butt_dw_rad_s) <= tb.speed_change_max_rad_s
-        ):
-            # a speed difference that turns the teeth apart, or one a synchronizer is still
-            # removing (a cone's last part), is not a butt (NaN: unknown); watch anew
-            self._butt_dw_rad_s = dw
-            self.butt_s = dt_s if abs(dw) <= tb.speed_difference_max_rad_s else 0.0
-            return False
-        self.butt_s += dt_s
-        if self.butt_s < tb.stall_time_s - TIME_EPS_S:
-            return False
-        target_rad_s = self.sync_target_rad_s(inputs, valid)
-        self.butt_through = (
-            math.isfinite(target_rad_s)
-            and dw * math.copysign(1.0, target_rad_s) >= tb.through_slip_min_rad_s
+        """The speed difference (rad/s) the synchronisation aims at (NaN: unknown)."""
+        return sync_target_rad_s(
+            self.config.speed_sync, self.target_gear, inputs.output_shaft_speed_rad_s, valid.speed
         )
-        return True
 
     def _sync_lost(self, inputs: TcuInputs, valid: Validity, dt_s: float) -> bool:
         """True when the target's |dw| has stayed beyond the guard's engagement limit for
@@ -533,58 +378,11 @@ class Sequencer:
         lost = (
             valid.actuator
             and direction * inputs.sleeve_position_m < g.engaged_threshold_m
-            and self.butt_resolving_s is None
+            and self.tooth_butt.resolving_s is None
             and not abs(dw) <= self.config.guard.engage_speed_difference_max_rad_s
         )
         self.sync_lost_s = self.sync_lost_s + dt_s if lost else 0.0
         return self.sync_lost_s >= self.config.sequencer.sync_lost_s - TIME_EPS_S
-
-    def _restart_stall_watch(self) -> None:
-        self._stall_reference = None
-        self.stall_s = 0.0
-        self.butt_s = 0.0
-        self.push_boost = False
-
-    def _engaged_in(self, position_m: float, gear: Gear) -> bool:
-        threshold = self.config.geometry.engaged_threshold_m
-        if gear is Gear.GEAR_2:
-            return position_m >= threshold
-        if gear is Gear.GEAR_1:
-            return position_m <= -threshold
-        return False
-
-    def _watch_output_speed(self, inputs: TcuInputs, valid: Validity) -> None:
-        """A step of the output-shaft speed between two readings larger than
-        :data:`OUTPUT_SPEED_STEP_MAX_RAD_S` is a sensor fault, in any phase: a lost speed
-        signal during a synchronisation would otherwise be synchronised to."""
-        if not valid.speed:
-            self._last_output_speed_rad_s = None
-            return
-        speed = inputs.output_shaft_speed_rad_s
-        last = self._last_output_speed_rad_s
-        if last is not None and abs(speed - last) > OUTPUT_SPEED_STEP_MAX_RAD_S:
-            self.speed_jumped = True  # held until clear_faults: the signal is not trusted
-        self._last_output_speed_rad_s = speed
-
-    def _implausibility(self, inputs: TcuInputs, valid: Validity) -> FaultCode:
-        phase = self.phase
-        if self.speed_jumped and phase is not P.FAULT_LATCHED:
-            return FaultCode.SPEED_IMPLAUSIBLE
-        if phase is P.FAULT_LATCHED or not valid.actuator:
-            return FaultCode.NONE
-        g = self.config.geometry
-        if abs(inputs.sleeve_position_m) > g.travel_max_m:
-            return FaultCode.POSITION_IMPLAUSIBLE
-        if phase in _IN_GEAR_PHASES:
-            measured = gear_from_position(
-                inputs.sleeve_position_m, g.engaged_threshold_m, g.neutral_window_m
-            )
-            if measured is not self.engaged_gear:
-                return FaultCode.POSITION_IMPLAUSIBLE
-            dw = self.speed_difference_rad_s(inputs, valid, self.engaged_gear)
-            if abs(dw) > self.config.sequencer.speed_plausibility_tolerance_rad_s:
-                return FaultCode.SPEED_IMPLAUSIBLE
-        return FaultCode.NONE
 
     @property
     def target_direction(self) -> float:
@@ -647,11 +445,7 @@ class Sequencer:
             self.engaged_gear = self.target_gear
             return next_phase
         if action is Action.RESOLVE_TOOTH_BUTT:
-            self.butt_attempts_left -= 1
-            self.butt_count += 1
-            self.butt_resolving_s = 0.0
-            self._pulse_dw_rad_s = None
-            self._pulse_responded = False
+            self.tooth_butt.begin_resolution()
             # the ENGAGE budget starts anew: it covers the resolution and the new push (a
             # cone's slow blocking phase before a butt would otherwise use it up)
             self.phase_time_s = 0.0
@@ -677,12 +471,9 @@ class Sequencer:
         self.unloaded_s = 0.0
         self.budget_allowance_s = 0.0
         self.sync_lost_s = 0.0
-        self.implausible_s = 0.0
-        self.butt_attempts_left = self.config.tooth_butt.attempts if phase is P.ENGAGE else 0
-        self.butt_resolving_s = None
-        self._coupled_pulses = 0
+        self.plausibility.phase_entered()
+        self.tooth_butt.phase_entered(phase is P.ENGAGE)
         self.actuator_checks.phase_entered()
-        self._restart_stall_watch()
         if phase not in _SHIFTING and phase is not P.IN_GEAR:
             # a shift that ends out of gear ends the requests made during it too
             self.deferred_request = ShiftRequest.NONE

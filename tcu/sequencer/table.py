@@ -73,6 +73,11 @@ class Reaction:
     fault_from_event: bool = False
 
 
+# codes shown for ``transient_fault_hold_s`` and not latched: the TCU goes on
+TRANSIENT_CODES = frozenset(
+    {FaultCode.GUARD_LIMITED, FaultCode.SHIFT_REJECTED, FaultCode.TOOTH_BUTT}
+)
+
 IGNORE = Reaction()
 STAY_LATCH = Reaction(fault_from_event=True)
 REJECT = Reaction(action=Action.REJECT)

@@ -9,7 +9,7 @@ from tcu_toy_plant import ToyPlant
 
 from tcu.config import TcuConfig
 from tcu.sequencer.actuator_checks import ActuatorChecks
-from tcu.sequencer.sequencer import Validity
+from tcu.sequencer.readings import Validity
 from tcu.types import ShiftPhase, TcuInputs
 
 DT_S = 0.001

@@ -71,20 +71,20 @@ def test_a_tooth_butt_is_relieved_turned_by_a_motor_pulse_and_the_shift_complete
     assert engage[first + relief + pulse + 5].shift_force_request_n > 0.0
     last = history[-1]
     assert last.phase is P.IN_GEAR and last.current_gear is Gear.GEAR_2
-    assert last.fault_code is FaultCode.NONE and core.sequencer.butt_count == 1
+    assert last.fault_code is FaultCode.NONE and core.sequencer.tooth_butt.count == 1
 
 
 def test_without_the_butt_handling_the_same_shift_times_out() -> None:
     config = dataclasses.replace(NO_ASSIST, tooth_butt=ToothButtConfig(attempts=0))
     core, history = _shift_into_a_butt(config, locked=True)
     assert any(o.fault_code is FaultCode.ENGAGE_TIMEOUT for o in history)
-    assert core.sequencer.butt_count == 0 and not _pulses(history)
+    assert core.sequencer.tooth_butt.count == 0 and not _pulses(history)
 
 
 def test_a_turning_speed_difference_is_left_to_turn_the_teeth_apart() -> None:
     # the dog gear turns at the residual by itself: no butt, no pulse
     core, history = _shift_into_a_butt(synchronised=False)
-    assert core.sequencer.butt_count == 0 and not _pulses(history)
+    assert core.sequencer.tooth_butt.count == 0 and not _pulses(history)
     assert history[-1].phase is P.IN_GEAR and history[-1].current_gear is Gear.GEAR_2
 
 
@@ -116,7 +116,7 @@ def test_a_sleeve_that_stops_short_of_any_synchronizer_contact_is_not_a_butt() -
     assert any(o.phase is P.SPEED_SYNC for o in history)
     toy.stuck = True
     history += run(core, toy, 1.5)
-    assert core.sequencer.butt_count == 0 and not _pulses(history)
+    assert core.sequencer.tooth_butt.count == 0 and not _pulses(history)
 
 
 def test_the_guard_allows_the_butt_pulse_only_under_a_relieved_unengaged_sleeve() -> None:
@@ -160,7 +160,7 @@ def test_a_push_stalled_under_a_weak_force_goes_on_firmly() -> None:
     stall = round(config.tooth_butt.stall_time_s / 0.001)
     assert 0.0 < forces[stall - 5] < config.tooth_butt.force_min_n  # the loop's soft push
     assert min(forces[stall + 5 :]) >= config.tooth_butt.stall_push_force_n
-    assert core.sequencer.butt_count == 0  # not a butt
+    assert core.sequencer.tooth_butt.count == 0  # not a butt
 
 
 def test_a_butt_with_slip_left_in_the_target_sense_is_pulsed_through_synchronism() -> None:
