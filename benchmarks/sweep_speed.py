@@ -1,7 +1,7 @@
 """Sweep throughput: engagement shifts per second with 1 and 2 worker processes.
 
 The points are Section 4 engagements (spring synchronizer, 30 rpm, shift force swept over
-100-300 N) run through :func:`plant_sim.experiments.map_points`, the same path as
+100-300 N) run through :func:`studies.experiments.map_points`, the same path as
 ``plant-sim`` sweeps. With 2 workers it is measured twice: with a fresh
 ``ProcessPoolExecutor`` (start-up, imports and numba cache load in each worker included, what a
 one-off sweep pays) and with a warm pool (steady-state throughput). The same points also go
@@ -51,8 +51,8 @@ def parallel_control(iterations: int, tasks: int = 8) -> float:
 
 def run(quick: bool) -> list[BenchResult]:
     started = time.perf_counter()
-    from plant_sim.experiments import PointSpec, map_points, run_point
     from plant_sim.params import load_params, params_to_dict
+    from studies.experiments import PointSpec, map_points, run_point
 
     points = 4 if quick else 80
     params = params_to_dict(load_params())

@@ -14,13 +14,13 @@ from pathlib import Path
 from typing import Any
 
 from can_io.bus import BusOpenError
+from can_io.command_line import UserError
 from can_io.trafficlog import check_log_path, check_writable
 from cosim.quality import shift_timing, shuffle_p2p_m_s2, tip_quality
 from cosim.run import CosimResult, CosimScenario, run_cosim
 from plant_sim.nodes import ShiftEvent, TorqueStep
 from plant_sim.params import ParameterError, load_params
 from plant_sim.service import ShiftResult
-from tcu.cli import UserError
 from tcu.commands.common import late_run_note
 from tcu.config import STRATEGY_NAMES, TcuConfigError, load_config
 

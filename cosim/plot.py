@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.patches import Rectangle
 
+from cosim.figures import pyplot, save_figure
 from cosim.run import CosimResult
-from plant_sim.figures import pyplot, save_figure
 
 _PHASE_COLOURS = {
     "TORQUE_REDUCTION": "#fde0c5",

@@ -1,8 +1,8 @@
-"""The plant's own commands: its experiments, its calibration and the plant as CAN nodes.
+"""The plant's own command: the plant as CAN nodes.
 
-Every one needs the simulator (the ``sim`` extra) and says so in one line where it is missing
-(can_io/command_line.py). The installed ``plant-sim`` command adds the ones that need the TCU
-as well (Table 10's controllers, ``tune``) from the layer above (cosim/cli.py); ``main`` here
+It needs the simulator (the ``sim`` extra) and says so in one line where it is missing
+(can_io/command_line.py). The installed ``plant-sim`` command adds the studies (the paper's
+experiments, calibration, tuning) from the layer above (spring_amt_tcu/cli.py); ``main`` here
 runs the plant's alone.
 """
 
@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 from can_io.command_line import Command, UserError, run_command_line
 
-__all__ = ["COMMANDS", "UserError", "main"]
+__all__ = ["COMMANDS", "DESCRIPTION", "UserError", "main"]
 
 DESCRIPTION = (
     "Simulated EV powertrain and two-speed AMT (spring-based or cone synchronizer): offline "
@@ -22,19 +22,6 @@ DESCRIPTION = (
 )
 
 COMMANDS: tuple[Command, ...] = (
-    Command(
-        "experiment",
-        "plant_sim.commands.experiment",
-        "run an offline experiment of the plant: compare, stiffness, speed-diff, inertia, force "
-        "(Tables 2-6)",
-        simulator=True,
-    ),
-    Command(
-        "calibrate",
-        "plant_sim.commands.calibrate",
-        "fit free plant parameters (scipy.optimize) to a table of measured shift results",
-        simulator=True,
-    ),
     Command(
         "run",
         "plant_sim.commands.run",

@@ -1,5 +1,6 @@
-"""The installed ``tcu`` and ``plant-sim`` commands: each package's own commands and the ones
-that need both sides, which live here, the one layer that may name both."""
+"""The installed ``tcu`` and ``plant-sim`` commands: each package's own commands, the
+co-simulation's and the studies'. This is the one module that names every layer; each command's
+module is loaded only when that command runs (can_io/command_line.py)."""
 
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ TCU_COMMANDS: tuple[Command, ...] = (
     ),
     Command(
         "soak",
-        "cosim.soak_command",
+        "studies.commands.soak",
         "run many healthy shifts in a row (random operating points, request times and tooth "
         "phases, both synchronizers) on the bus-free path and report every one that does not "
         "complete",
@@ -28,7 +29,7 @@ TCU_COMMANDS: tuple[Command, ...] = (
     ),
     Command(
         "shift-grid",
-        "cosim.shift_grid",
+        "studies.commands.shift_grid",
         "run shifts over a grid of operating points (direction, vehicle speed, driver torque, "
         "synchronizer) offline in parallel; prints whole-shift jerk, t_p, request -> IN_GEAR "
         "and shuffle per point",
@@ -39,15 +40,21 @@ TCU_COMMANDS: tuple[Command, ...] = (
 PLANT_SIM_COMMANDS: tuple[Command, ...] = (
     Command(
         "experiment",
-        "cosim.experiment_command",
+        "studies.commands.experiment",
         "run an offline experiment: compare, stiffness, speed-diff, inertia, force (Tables 2-6), "
         "controllers (Table 10, the TCU's shift-force strategies in closed loop)",
         simulator=True,
     ),
-    *(command for command in plant_sim.cli.COMMANDS if command.name != "experiment"),
+    Command(
+        "calibrate",
+        "studies.commands.calibrate",
+        "fit free plant parameters (scipy.optimize) to a table of measured shift results",
+        simulator=True,
+    ),
+    *plant_sim.cli.COMMANDS,
     Command(
         "tune",
-        "cosim.tune_command",
+        "studies.commands.tune",
         "tune a shift-force strategy of the TCU over a distribution of conditions "
         "(differential evolution); writes a TCU calibration TOML",
         simulator=True,

@@ -2,7 +2,7 @@
 
 The same picklable point function the local process pool runs goes to the cluster's workers;
 results come back as they finish, so the caller can store each one at once (resumable
-sweeps, :mod:`plant_sim.sweep_store`). ``"local"`` starts a ``LocalCluster`` of worker
+sweeps, :mod:`studies.sweep_store`). ``"local"`` starts a ``LocalCluster`` of worker
 processes on this machine (one thread each: the plant's kernel holds the GIL), which runs the
 same path as a remote cluster without one.
 """

@@ -33,17 +33,17 @@ import numpy as np
 
 from can_io.codec import Codec
 from can_io.contract import MotorMode
-from cosim.controller_saturations import (
-    FittedSaturations,
-    calibration_for,
-    fit_saturations,
-    paper_work_ratio,
-)
 from cosim.offline import TICK_S, on_the_bus
 from plant_sim.driver import RPM, metric_config, trace_from_records
 from plant_sim.metrics import JerkEvaluation, ShiftMetrics, ShiftTrace, compute_metrics
 from plant_sim.params import PlantParams, with_overrides
 from plant_sim.plant import Plant, PlantInputs
+from studies.controller_saturations import (
+    FittedSaturations,
+    calibration_for,
+    fit_saturations,
+    paper_work_ratio,
+)
 from tcu.config import TcuConfig, TcuConfigError, load_config
 from tcu.control.strategies import make_strategy
 
@@ -237,7 +237,7 @@ def write_outputs(
     runs: list[ControllerRun], rows: list[dict[str, Any]], out_dir: Path
 ) -> list[Path]:
     """Table CSV, per-strategy trace CSVs, and PNGs like Figs. 21-31."""
-    from plant_sim.figures import pyplot, save_figure
+    from cosim.figures import pyplot, save_figure
     from tcu.control.fuzzy import DELTA_KI_RULES, DELTA_KP_RULES, fired_rules
 
     plt = pyplot()
@@ -312,9 +312,9 @@ def write_outputs(
 
 
 def run_experiment(args: argparse.Namespace, params: PlantParams, jerk: JerkEvaluation) -> int:
-    """``plant-sim experiment controllers``: ``args`` of :mod:`plant_sim.commands.experiment`,
+    """``plant-sim experiment controllers``: ``args`` of :mod:`studies.commands.experiment`,
     with the plant parameters and jerk evaluation it has already read and checked."""
-    from plant_sim.cli import UserError
+    from can_io.command_line import UserError
 
     try:
         calibration = load_config(args.tcu_config)

@@ -1,21 +1,21 @@
 """Offline experiments reproducing the paper's Tables 2-6, run in parallel over the cores.
 
 Each point is a picklable :class:`PointSpec` evaluated by the module-level :func:`run_point`, so
-a local process pool (the default) or a Dask cluster (:mod:`plant_sim.cluster`) can run a
-sweep; with a :class:`~plant_sim.sweep_store.ResultStore` finished points are kept and a rerun
+a local process pool (the default) or a Dask cluster (:mod:`studies.cluster`) can run a
+sweep; with a :class:`~studies.sweep_store.ResultStore` finished points are kept and a rerun
 resumes.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
+import hashlib
+import json
 import math
 import os
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -23,8 +23,8 @@ import numpy as np
 from plant_sim.driver import RPM, run_engagement, run_whole_shift
 from plant_sim.metrics import DEFAULT_JERK, JerkEvaluation, MetricConfig, ShiftTrace
 from plant_sim.params import PlantParams, params_from_dict, params_to_dict, with_overrides
-from plant_sim.runner import run_missing
-from plant_sim.sweep_store import ResultStore, point_key
+from studies.runner import run_missing
+from studies.sweep_store import FORMAT, ResultStore, code_fingerprint
 
 
 @dataclass(frozen=True)
@@ -41,6 +41,24 @@ class PointSpec:
     swept_value: float = float("nan")
     jerk: JerkEvaluation = DEFAULT_JERK
     keep_trace: bool = False
+
+    def key(self) -> str:
+        """Stable hash of what decides the point's result (hex, 24 characters): its store key.
+
+        Labels and the swept value's display are not part of it."""
+        physics = {
+            "format": FORMAT,
+            "code": code_fingerprint(),
+            "params": self.params,
+            "synchronizer": self.synchronizer,
+            "run": self.run,
+            "speed_difference_rpm": self.speed_difference_rpm,
+            "shift_force_n": self.shift_force_n,
+            "overrides": [list(o) for o in self.overrides],
+            "jerk": dataclasses.asdict(self.jerk),
+        }
+        text = json.dumps(physics, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
 @dataclass
@@ -93,7 +111,7 @@ def map_points(
     interrupted sweep resumes where it stopped. ``scheduler``: a Dask scheduler address (or
     ``"local"``) to run the points on a ``dask.distributed`` cluster instead of local processes.
     """
-    keys = [point_key(s) for s in specs] if store is not None else []
+    keys = [s.key() for s in specs] if store is not None else []
 
     def reuse(i: int) -> PointResult | None:
         spec = specs[i]
@@ -143,7 +161,7 @@ class Sweep:
 
 # Conditions of the paper's tables. Table 5 does not print its force, Table 6 not its inertia:
 # Table 5 is run at 150 N (Section 3.3), Table 6 at 0.12 kg*m^2 (its t_s sit below Table 5's
-# 0.13 column). The same conditions are in plant_sim/data/paper_tables.csv for calibration.
+# 0.13 column). The same conditions are in studies/data/paper_tables.csv for calibration.
 SWEEPS: dict[str, Sweep] = {
     "compare": Sweep(
         "compare",
@@ -340,122 +358,6 @@ def result_rows(
                 row[key] = band(float(run.metrics[metric]) for run in runs)
         rows.append(row)
     return rows
-
-
-def format_table(sweep: Sweep, rows: Sequence[dict[str, Any]]) -> str:
-    head = f"{sweep.title}\n  paper: {sweep.paper_trend}\n"
-    if sweep.note:
-        head += f"  note: {sweep.note}\n"
-    cols = (
-        "t_s [s]",
-        "t_p [s]",
-        "max|jerk| [m/s^3]",
-        "engage jerk",
-        "W [J]",
-        "impact [m/s]",
-        "W_fric [J]",
-    )
-    header = [f"{c:>12}" for c in cols]
-    banded = bool(rows) and "t_s_band_s" in rows[0]
-    if banded:
-        header += [f"{'phases engaged':>14}", f"{'t_s band [s]':>22}", f"{'jerk band':>22}"]
-        head += (
-            f"  band: min / median / max over {rows[0]['phase_band_phases']} initial tooth "
-            "phases (a half pitch)\n"
-        )
-    lines = [head, f"  {'case':>14} " + " ".join(header)]
-    for row in rows:
-        cells = []
-        for k in ROW_KEYS:
-            v = row[k]
-            cells.append(
-                f"{v:12.4f}"
-                if isinstance(v, float) and math.isfinite(v)
-                else f"{'not engaged' if k == 't_s_s' else 'nan':>12}"
-            )
-        if banded:
-            engaged = f"{row['phase_band_engaged']} of {row['phase_band_phases']}"
-            cells.append(f"{engaged:>14}")
-            cells.extend(_format_band(row[key]) for key in BAND_KEYS)
-        lines.append(f"  {row['label']:>14} " + " ".join(cells))
-    return "\n".join(lines)
-
-
-def _format_band(values: Sequence[float]) -> str:
-    if not all(math.isfinite(v) for v in values):
-        return f"{'none engaged':>22}"
-    return f"{values[0]:>6.4f} {values[1]:>6.4f} {values[2]:>6.4f}".rjust(22)
-
-
-def write_outputs(
-    sweep: Sweep,
-    results: Sequence[PointResult],
-    rows: Sequence[dict[str, Any]],
-    out_dir: Path,
-    jerk: JerkEvaluation,
-) -> list[Path]:
-    """CSV of the table, CSV of each trace, and a PNG like the paper's figures."""
-    from plant_sim.metrics import evaluate_jerk
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    written = []
-    table_path = out_dir / f"{sweep.name}.csv"
-    with open(table_path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0].keys()))
-        w.writeheader()
-        w.writerows(rows)
-    written.append(table_path)
-    from plant_sim.figures import pyplot, save_figure
-
-    plt = pyplot()
-
-    fig, axes = plt.subplots(4, 1, figsize=(8, 11), sharex=True)
-    for r in results:
-        tr = r.trace
-        if tr is None:
-            continue
-        tag = r.spec.label.replace(" ", "_").replace("*", "").replace("/", "_")
-        trace_path = out_dir / f"{sweep.name}_{tag}_trace.csv"
-        cols = {
-            "time_s": tr.time_s,
-            "sleeve_position_m": tr.sleeve_position_m,
-            "sleeve_velocity_m_s": tr.sleeve_velocity_m_s,
-            "shift_force_n": tr.shift_force_n,
-            "motor_speed_rad_s": tr.motor_speed_rad_s,
-            "output_shaft_speed_rad_s": tr.output_shaft_speed_rad_s,
-            "vehicle_accel_m_s2": tr.vehicle_accel_m_s2,
-            "sync_stage": tr.sync_stage,
-            "spring_torque_nm": tr.spring_torque_nm,
-            "speed_difference_rad_s": tr.speed_difference_rad_s,
-        }
-        step = max(1, len(tr.time_s) // 5000)
-        with open(trace_path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(cols.keys())
-            arrays = [np.asarray(c)[::step] for c in cols.values()]
-            w.writerows(zip(*arrays, strict=True))
-        written.append(trace_path)
-        t_j, a_f, jerk_arr = evaluate_jerk(tr.time_s, tr.vehicle_accel_m_s2, jerk)
-        axes[0].plot(tr.time_s, np.asarray(tr.sleeve_position_m) * 1e3, label=r.spec.label)
-        axes[1].plot(tr.time_s, tr.speed_difference_rad_s, label=r.spec.label)
-        axes[2].plot(t_j, a_f, label=r.spec.label)
-        axes[3].plot(t_j, jerk_arr, label=r.spec.label)
-    axes[0].set_ylabel("sleeve x [mm]")
-    axes[1].set_ylabel("dog - sleeve speed [rad/s]")
-    axes[2].set_ylabel("vehicle accel [m/s^2]")
-    axes[3].set_ylabel("vehicle jerk [m/s^3]")
-    axes[3].set_xlabel("time [s]")
-    axes[0].legend(fontsize=8)
-    axes[0].set_title(
-        sweep.title + f"\n(jerk: {jerk.sample_rate_hz:g} Hz, Butterworth "
-        f"{jerk.filter_order} @ {jerk.cutoff_hz:g} Hz, "
-        f"{'zero-phase' if jerk.zero_phase else 'causal'})",
-        fontsize=9,
-    )
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-    written.append(save_figure(fig, out_dir / f"{sweep.name}.png"))
-    return written
 
 
 @dataclass

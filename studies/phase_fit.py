@@ -21,17 +21,29 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from plant_sim.experiments import PHASE_PARAMETER, PointSpec, at_phase, map_points
 from plant_sim.metrics import DEFAULT_JERK, JerkEvaluation
 from plant_sim.params import PlantParams, params_to_dict
+from studies.experiments import PHASE_PARAMETER, PointSpec, at_phase, map_points
 
 if TYPE_CHECKING:
-    from plant_sim.calibration import MeasuredRow
+    from studies.measured import MeasuredRow
 
 SAMPLES = 17
 REFINEMENTS = 10
 
 ConditionKey = tuple[Any, ...]
+"""(synchronizer, run, speed_difference_rpm, shift_force_n, overrides): what a measured row's
+figure was measured at (MeasuredRow.condition_key)."""
+
+
+def condition_spec(
+    params: dict[str, dict[str, Any]], key: ConditionKey, jerk: JerkEvaluation
+) -> PointSpec:
+    """The point that runs ``params`` at the condition ``key``."""
+    synchronizer, run, speed_difference_rpm, shift_force_n, overrides = key
+    return PointSpec(
+        params, synchronizer, run, speed_difference_rpm, shift_force_n, overrides, jerk=jerk
+    )
 
 
 @dataclass(frozen=True)
@@ -66,7 +78,7 @@ def fit_phases(
     base = params_to_dict(params)
 
     def errors(points: list[tuple[ConditionKey, float]]) -> list[float]:
-        specs = [at_phase(PointSpec(base, *key, jerk=jerk), fraction) for key, fraction in points]
+        specs = [at_phase(condition_spec(base, key, jerk), fraction) for key, fraction in points]
         results = map_points(specs, workers, scheduler=scheduler)
         out = []
         for (key, _), result in zip(points, results, strict=True):

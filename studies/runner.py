@@ -73,7 +73,7 @@ def run_each(
 ) -> None:
     """``on_result(index, fn(items[index]))`` for every item, in completion order.
 
-    ``scheduler``: a Dask scheduler address or ``"local"`` (:mod:`plant_sim.cluster`);
+    ``scheduler``: a Dask scheduler address or ``"local"`` (:mod:`studies.cluster`);
     otherwise ``executor`` if given, else a process pool of ``workers`` (in this process for
     one worker or one item). An exception raised by ``fn`` is raised here; what has not
     started yet is cancelled.
@@ -81,7 +81,7 @@ def run_each(
     if not items:
         return  # nothing to run: no pool, no cluster connection
     if scheduler:
-        from plant_sim.cluster import run_on_dask
+        from studies.cluster import run_on_dask
 
         run_on_dask(fn, items, scheduler, workers, on_result)
         return

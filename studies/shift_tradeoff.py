@@ -11,9 +11,9 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from cosim.shift_grid import TRADEOFF_SPEED_M_S, _median, _run_one, grid_points
+from can_io.command_line import UserError
 from plant_sim.params import PlantParams
-from tcu.cli import UserError
+from studies.shift_grid import TRADEOFF_SPEED_M_S, _median, _run_one, grid_points
 from tcu.config import TcuConfig, TcuConfigError
 
 

@@ -25,26 +25,28 @@ from typing import Any
 
 import numpy as np
 
+import can_io.codec
+import cosim.offline
+import tcu
 from can_io.codec import DEFAULT_DBC_PATH
 from cosim.offline import run_offline
 from cosim.run import CosimScenario
 from plant_sim.nodes import ShiftEvent
 from plant_sim.params import load_params, params_from_dict, params_to_dict
-from plant_sim.runner import run_missing
-from plant_sim.sweep_store import ResultStore, code_fingerprint
+from studies.runner import run_missing
+from studies.sweep_store import ResultStore, code_fingerprint
 from tcu.config import config_from_mapping
 from tcu.types import FaultCode, Gear, ShiftPhase, TcuOutputs
 
-_ROOT = Path(__file__).resolve().parents[1]
 # the sources whose code decides an episode's result: stored episodes of other code run again
 _SOAK_SOURCES = tuple(
     str(path)
     for path in (
         Path(__file__),
-        Path(__file__).with_name("offline.py"),
-        _ROOT / "can_io" / "codec.py",
+        Path(cosim.offline.__file__),
+        Path(can_io.codec.__file__),
         DEFAULT_DBC_PATH,
-        *sorted((_ROOT / "tcu").rglob("*.py")),
+        *sorted(Path(tcu.__file__).parent.rglob("*.py")),
     )
 )
 FIRST_REQUEST_S = 0.1

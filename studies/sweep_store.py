@@ -24,25 +24,22 @@ import hashlib
 import json
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+import plant_sim
 from plant_sim.metrics import ShiftTrace
-
-if TYPE_CHECKING:
-    from plant_sim.experiments import PointSpec
 
 FORMAT = 1
 # the source files whose code decides a point's result: a results file written by another
 # version of them is not reused (its points run again)
 _PHYSICS_SOURCES = (
-    "model.py",
-    "plant.py",
-    "driver.py",
-    "metrics.py",
-    "params.py",
-    "experiments.py",
+    *(
+        Path(plant_sim.__file__).parent / name
+        for name in ("model.py", "plant.py", "driver.py", "metrics.py", "params.py")
+    ),
+    Path(__file__).with_name("experiments.py"),
 )
 _FINGERPRINTS: dict[tuple[str, ...], str] = {}
 
@@ -51,33 +48,15 @@ def code_fingerprint(paths: tuple[str, ...] = ()) -> str:
     """Hash of the plant's physics sources (and of ``paths``, e.g. controller code)."""
     key = paths
     if key not in _FINGERPRINTS:
-        here = Path(__file__).resolve().parent
         digest = hashlib.sha256()
-        for path in (*(here / name for name in _PHYSICS_SOURCES), *map(Path, paths)):
-            digest.update(Path(path).read_bytes())
+        for path in (*_PHYSICS_SOURCES, *map(Path, paths)):
+            digest.update(path.read_bytes())
         _FINGERPRINTS[key] = digest.hexdigest()[:16]
     return _FINGERPRINTS[key]
 
 
 class StoreError(ValueError):
     """A results file that cannot be used (damaged, or another format)."""
-
-
-def point_key(spec: PointSpec) -> str:
-    """Stable hash of what determines a point's result (hex, 24 characters)."""
-    physics = {
-        "format": FORMAT,
-        "code": code_fingerprint(),
-        "params": spec.params,
-        "synchronizer": spec.synchronizer,
-        "run": spec.run,
-        "speed_difference_rpm": spec.speed_difference_rpm,
-        "shift_force_n": spec.shift_force_n,
-        "overrides": [list(o) for o in spec.overrides],
-        "jerk": dataclasses.asdict(spec.jerk),
-    }
-    text = json.dumps(physics, sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
 class ResultStore:
@@ -164,7 +143,7 @@ class ResultStore:
         """Store one finished point now (the trace first, so a stored line has its trace)."""
         if trace is not None:
             self.trace_dir.mkdir(parents=True, exist_ok=True)
-            arrays = {
+            arrays: dict[str, Any] = {
                 f.name: np.asarray(getattr(trace, f.name))
                 for f in dataclasses.fields(trace)
                 if getattr(trace, f.name) is not None

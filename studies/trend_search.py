@@ -14,8 +14,8 @@ Each variant runs reduced sweeps (3 inertias, 3 forces, 2 stiffnesses, 4 speed d
 12 engagements, about 0.1 s) so thousands of variants take minutes. Results are JSON lines,
 written as they arrive.
 
-    python -m plant_sim.trend_search run --samples 3000 --seed 7 --out search.jsonl
-    python -m plant_sim.trend_search summary search.jsonl
+    python -m studies.trend_search run --samples 3000 --seed 7 --out search.jsonl
+    python -m studies.trend_search summary search.jsonl
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from typing import Any
 
 from plant_sim.driver import RPM, run_engagement
 from plant_sim.params import ParameterError, PlantParams, load_params, with_overrides
-from plant_sim.runner import Range
+from studies.runner import Range
 
 # "speed_difference_sign" < 0.5 runs the sweeps at -dw: the speed difference then turns the dog
 # gear away from the slots instead of towards them (the mirror image of reversing the offset).
@@ -83,7 +83,9 @@ def _decreasing(values: Sequence[float]) -> bool:
 def trend_sweeps(params: PlantParams, sign: float = 1.0) -> dict[str, Any]:
     """Run the reduced sweeps; t_s is NaN where a point did not engage."""
 
-    def point(overrides: dict[str, float], dw_rpm: float = 30.0, force_n: float = 150.0):
+    def point(
+        overrides: dict[str, float], dw_rpm: float = 30.0, force_n: float = 150.0
+    ) -> tuple[float, float]:
         p = with_overrides(params, overrides) if overrides else params
         m = run_engagement(p, "spring", sign * dw_rpm * RPM, force_n, timeout_s=0.4).metrics
         return m.t_s_s, m.jerk_max_m_s3
@@ -231,7 +233,7 @@ def _read_records(path: Path) -> list[dict[str, Any]]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m plant_sim.trend_search",
+        prog="python -m studies.trend_search",
         description="Sample the spring synchronizer's mechanism parameters and record which of "
         "the paper's nine trend directions hold (docs/model.md).",
     )

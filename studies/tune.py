@@ -7,7 +7,7 @@ and stage transitions, so a local or gradient method would stall. It evaluates a
 population per generation, which maps onto the parallel runner: local processes, or a Dask
 cluster with ``--scheduler``. Every candidate runs on the same set of conditions, sampled once
 by Latin hypercube from :data:`CONDITION_RANGES`. Each run is one Section 5 engagement,
-:func:`cosim.controllers.run_controller_engagement`, with the TCU's own strategy code.
+:func:`studies.controllers.run_controller_engagement`, with the TCU's own strategy code.
 
 Objective, to minimise (``objective_terms``), a weighted mean over the conditions:
 
@@ -27,7 +27,7 @@ engaging times. The references run on the same conditions. A condition that does
 counts a jerk ratio of 3 and a lateness of 1 besides the penalty (33 in all).
 
 With ``--results FILE`` every finished shift is stored as it arrives, keyed by its parameters
-and condition (:mod:`plant_sim.sweep_store`). The search is seeded and deterministic, so
+and condition (:mod:`studies.sweep_store`). The search is seeded and deterministic, so
 rerunning an interrupted tuning with the same file recomputes nothing it already ran.
 
 The result is written as a complete TCU calibration TOML (``--write``), with
@@ -47,17 +47,21 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import can_io.codec
+import cosim.offline
+import tcu
+import tcu.control
 from can_io.codec import DEFAULT_DBC_PATH
-from cosim.controllers import run_controller_engagement
-from cosim.tune_space import engaging_with, gains_of_calibration, searched, with_gains
 from plant_sim.params import (
     PlantParams,
     params_from_dict,
     params_to_dict,
     with_overrides,
 )
-from plant_sim.runner import run_missing
-from plant_sim.sweep_store import ResultStore, code_fingerprint
+from studies.controllers import run_controller_engagement
+from studies.runner import run_missing
+from studies.sweep_store import ResultStore, code_fingerprint
+from studies.tune_space import engaging_with, gains_of_calibration, searched, with_gains
 from tcu.config import TcuConfig, config_from_mapping
 
 # The distribution of conditions. Speed difference from 25 rpm (below it the shipped model's
@@ -110,17 +114,16 @@ def condition_params(params: PlantParams, condition: dict[str, float]) -> PlantP
     return with_overrides(params, overrides) if overrides else params
 
 
-_ROOT = Path(__file__).resolve().parent.parent
 # besides the plant's sources, the code of the closed loop decides a shift's result
 _CONTROL_SOURCES = tuple(
     str(path)
     for path in (
         Path(__file__).with_name("controllers.py"),
-        Path(__file__).with_name("offline.py"),  # on_the_bus: what the strategy sees
-        _ROOT / "can_io" / "codec.py",
+        Path(cosim.offline.__file__),  # on_the_bus: what the strategy sees
+        Path(can_io.codec.__file__),
         DEFAULT_DBC_PATH,  # the signal resolutions
-        *sorted((_ROOT / "tcu").glob("config*.py")),  # the calibration and its sections
-        *sorted((_ROOT / "tcu" / "control").glob("*.py")),
+        *sorted(Path(tcu.__file__).parent.glob("config*.py")),  # the calibration, its sections
+        *sorted(Path(tcu.control.__file__).parent.glob("*.py")),
     )
 )
 

@@ -11,10 +11,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from cosim.tune import NOMINAL_CONDITION, Evaluator, compare, sample_conditions
 from plant_sim.params import (
     PlantParams,
 )
+from studies.tune import NOMINAL_CONDITION, Evaluator, compare, sample_conditions
 from tcu.config import TcuConfig
 
 
@@ -137,7 +137,7 @@ def write_outputs(
 ) -> list[Path]:
     import csv
 
-    from plant_sim.figures import pyplot, save_figure
+    from cosim.figures import pyplot, save_figure
 
     plt = pyplot()
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from plant_sim.runner import Range
+from studies.runner import Range
 from tcu.config import TcuConfig, config_from_mapping
 
 

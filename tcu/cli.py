@@ -1,8 +1,8 @@
 """The TCU's own commands: the service and the tools that talk to it over CAN.
 
-They load nothing of the simulator. The installed ``tcu`` command adds the co-simulation's
-(``demo``, ``soak``, ``shift-grid``) from the layer above (cosim/cli.py); ``main`` here runs
-the TCU's alone.
+They load nothing of the simulator. The installed ``tcu`` command adds the co-simulation's and
+the studies' (``demo``, ``soak``, ``shift-grid``) from the layer above
+(spring_amt_tcu/cli.py); ``main`` here runs the TCU's alone.
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-# what the sim extra adds (the project's own plant_sim and cosim are installed, unusable)
+# what the sim extra adds (the project's own plant_sim, cosim and studies are installed, unusable)
 SIMULATOR_ONLY = ("numpy", "scipy", "numba", "matplotlib", "tqdm", "distributed", "tomli_w")
 
 WITHOUT_THE_SIMULATOR = f"""
@@ -21,7 +21,7 @@ class Absent(importlib.abc.MetaPathFinder):
             raise ModuleNotFoundError(f"No module named {{name!r}}", name=name)
         return None
 sys.meta_path.insert(0, Absent())
-from cosim.cli import {{entry}} as main
+from spring_amt_tcu.cli import {{entry}} as main
 sys.exit(main(sys.argv[1:]))
 """
 RUN_LIMIT_S = 120.0  # generous: a loaded machine; these take well under a second alone
@@ -104,7 +104,7 @@ def test_the_base_install_is_the_tcu_and_the_can_layer_and_the_sim_extra_the_res
     assert names(project["optional-dependencies"]["sim"]) == set(SIMULATOR_ONLY)
 
 
-def test_the_tcu_service_loads_nothing_of_the_plant_or_the_co_simulation() -> None:
+def test_the_tcu_service_loads_nothing_of_the_plant_the_co_simulation_or_the_studies() -> None:
     done = subprocess.run(
         [
             sys.executable,
@@ -119,4 +119,4 @@ def test_the_tcu_service_loads_nothing_of_the_plant_or_the_co_simulation() -> No
     assert done.returncode == 0, done.stderr
     loaded = set(json.loads(done.stdout))
     assert "tcu" in loaded
-    assert not loaded & {"plant_sim", "cosim", *SIMULATOR_ONLY}, loaded
+    assert not loaded & {"plant_sim", "cosim", "studies", *SIMULATOR_ONLY}, loaded

@@ -6,8 +6,8 @@ import argparse
 import time
 from pathlib import Path
 
-from plant_sim.cli import UserError
-from plant_sim.cluster import add_scheduler_argument, scheduler_of
+from can_io.command_line import UserError
+from studies.cluster import add_scheduler_argument, scheduler_of
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -15,7 +15,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--data",
         type=Path,
         default=None,
-        help="measured results CSV (default: the paper's tables, plant_sim/data/paper_tables.csv)",
+        help="measured results CSV (default: the paper's tables, studies/data/paper_tables.csv)",
     )
     parser.add_argument(
         "--params",
@@ -74,15 +74,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import tomli_w
 
-    from plant_sim import calibration as cal
     from plant_sim.metrics import DEFAULT_JERK, JerkEvaluation
     from plant_sim.params import ParameterError, load_params, params_to_dict
+    from studies import calibration as cal
+    from studies import measured
 
     try:
         params = load_params(args.params)
-        rows = cal.load_measured(args.data)
+        rows = measured.load_measured(args.data)
         free = [cal.parse_free(s) for s in args.free] if args.free else list(cal.DEFAULT_FREE)
-    except (ParameterError, cal.DataError) as exc:
+    except (ParameterError, measured.DataError) as exc:
         raise UserError(str(exc)) from None
     if args.max_evaluations < 1:
         raise UserError("--max-evaluations must be >= 1")
@@ -96,10 +97,10 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UserError(f"jerk evaluation: {exc}") from None
     t0 = time.perf_counter()
-    from plant_sim.cluster import ClusterError
+    from studies.cluster import ClusterError
 
     if args.report_only:
-        from plant_sim.phase_fit import fit_phases
+        from studies.phase_fit import fit_phases
 
         scheduler = scheduler_of(args.scheduler)
         try:
@@ -128,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
             scheduler=scheduler_of(args.scheduler),
             fit_phase=args.fit_phase,
         )
-    except (cal.DataError, ClusterError) as exc:
+    except (measured.DataError, ClusterError) as exc:
         raise UserError(str(exc)) from None
     print(
         f"rms relative error {result.cost_start:.4f} -> {result.cost_end:.4f} "
@@ -142,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
         data = {
             "meta": {
                 "calibrated_by": "plant-sim calibrate",
-                "data": str(args.data or "plant_sim/data/paper_tables.csv"),
+                "data": str(args.data or "studies/data/paper_tables.csv"),
                 "free": [f.name for f in free],
                 "tooth_phase": "fitted per row (a condition)" if args.fit_phase else "as set",
                 "rms_relative_error": result.cost_end,

@@ -1,4 +1,5 @@
-"""``plant-sim experiment NAME``: reproduce the paper's Tables 2-6 offline."""
+"""``plant-sim experiment NAME``: the paper's Tables 2-6 (the plant alone) and Table 10 (the
+TCU's shift-force strategies in closed loop with it, studies/controllers.py), offline."""
 
 from __future__ import annotations
 
@@ -10,22 +11,23 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from plant_sim.cli import UserError
-from plant_sim.cluster import add_scheduler_argument, scheduler_of
+from can_io.command_line import UserError
+from studies.cluster import add_scheduler_argument, scheduler_of
 
 if TYPE_CHECKING:
     from plant_sim.metrics import JerkEvaluation
     from plant_sim.params import PlantParams
 
-# the paper's Tables 2-6, the plant alone; Table 10 needs the TCU's controllers as well and is
-# added by the layer above both (cosim/experiment_command.py)
-EXPERIMENT_NAMES = ("compare", "stiffness", "speed-diff", "inertia", "force")
+# the paper's Tables 2-6, the plant alone
+PLANT_EXPERIMENTS = ("compare", "stiffness", "speed-diff", "inertia", "force")
+# Table 10: the TCU's strategies on the plant
+CONTROLLERS = "controllers"
+# the plant experiments' options that Table 10 does not take
+NOT_FOR_CONTROLLERS = ("values", "results", "scheduler", "workers", "phase_band")
 
 
-def add_arguments(
-    parser: argparse.ArgumentParser, names: tuple[str, ...] = EXPERIMENT_NAMES
-) -> None:
-    parser.add_argument("name", choices=names)
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("name", choices=(*PLANT_EXPERIMENTS, CONTROLLERS))
     parser.add_argument(
         "--params",
         type=Path,
@@ -82,6 +84,21 @@ def add_arguments(
         "phase is not printed in the paper and random in a vehicle",
     )
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument(
+        "--tcu-config",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="controllers only: TCU calibration TOML with the strategies' gains "
+        "(default: tcu/data/tcu_default.toml, Table 9)",
+    )
+    parser.add_argument(
+        "--fit-saturations",
+        action="store_true",
+        help="controllers only: fit the two limits Table 9 does not print (the PI position "
+        "loop's force limit, the dual loops' allowable sleeve velocity) to the paper's W "
+        "ratios, report them, and run the table with them",
+    )
 
 
 def experiment_inputs(args: argparse.Namespace) -> tuple[PlantParams, JerkEvaluation]:
@@ -103,17 +120,36 @@ def experiment_inputs(args: argparse.Namespace) -> tuple[PlantParams, JerkEvalua
 
 
 def run(args: argparse.Namespace) -> int:
-    from plant_sim.cluster import ClusterError
-    from plant_sim.experiments import (
+    if args.name != CONTROLLERS:
+        if args.tcu_config is not None:
+            raise UserError("--tcu-config applies only to the controllers experiment")
+        if args.fit_saturations:
+            raise UserError("--fit-saturations applies only to the controllers experiment")
+        return _run_plant_experiment(args)
+    given = [
+        "--" + name.replace("_", "-")
+        for name in NOT_FOR_CONTROLLERS
+        if getattr(args, name) is not None
+    ]
+    if given:
+        raise UserError(f"{', '.join(given)} does not apply to the controllers experiment")
+    params, jerk = experiment_inputs(args)
+    from studies.controllers import run_experiment
+
+    return int(run_experiment(args, params, jerk))
+
+
+def _run_plant_experiment(args: argparse.Namespace) -> int:
+    from plant_sim.params import ParameterError
+    from studies.cluster import ClusterError
+    from studies.experiment_report import format_table, write_outputs
+    from studies.experiments import (
         SWEEPS,
-        format_table,
         phase_fractions,
         point_count,
         run_sweep,
-        write_outputs,
     )
-    from plant_sim.params import ParameterError
-    from plant_sim.sweep_store import ResultStore, StoreError
+    from studies.sweep_store import ResultStore, StoreError
 
     params, jerk = experiment_inputs(args)
     values = None

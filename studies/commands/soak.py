@@ -1,4 +1,4 @@
-"""``tcu soak``: the healthy soak (:mod:`cosim.soak`) from the command line.
+"""``tcu soak``: the healthy soak (:mod:`studies.soak`) from the command line.
 
 Registered as a subcommand of the ``tcu`` command line; it lives here because it needs both
 sides (they meet only through the bus-free path's I/O types, as on the bus).
@@ -14,7 +14,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from cosim.soak import (
+from can_io.command_line import UserError
+from plant_sim.params import ParameterError, load_params, params_to_dict
+from studies.cluster import ClusterError, add_scheduler_argument, scheduler_of
+from studies.soak import (
     DELAY_RANGE_S,
     DRIVER_TORQUE_RANGE_NM,
     VEHICLE_SPEED_RANGE_M_S,
@@ -24,10 +27,7 @@ from cosim.soak import (
     run_soak,
     summarise,
 )
-from plant_sim.cluster import ClusterError, add_scheduler_argument, scheduler_of
-from plant_sim.params import ParameterError, load_params, params_to_dict
-from plant_sim.sweep_store import ResultStore, StoreError
-from tcu.cli import UserError
+from studies.sweep_store import ResultStore, StoreError
 from tcu.config import STRATEGY_NAMES, TcuConfigError, load_config
 
 

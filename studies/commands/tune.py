@@ -1,5 +1,5 @@
 """``plant-sim tune STRATEGY``: the command (arguments checked before the search starts); the
-search is :mod:`cosim.tune`."""
+search is :mod:`studies.tune`."""
 
 from __future__ import annotations
 
@@ -10,8 +10,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from cosim.tune import CONDITION_RANGES, NOMINAL_SHARE, Evaluator, sample_conditions, tune
-from cosim.tune_report import (
+from plant_sim.params import (
+    ParameterError,
+    load_params,
+)
+from studies.cluster import add_scheduler_argument, scheduler_of
+from studies.sweep_store import ResultStore, StoreError
+from studies.tune import CONDITION_RANGES, NOMINAL_SHARE, Evaluator, sample_conditions, tune
+from studies.tune_report import (
     _writable,
     acceptance_report,
     acceptance_runs,
@@ -19,13 +25,7 @@ from cosim.tune_report import (
     write_calibration,
     write_outputs,
 )
-from cosim.tune_space import searched
-from plant_sim.cluster import add_scheduler_argument, scheduler_of
-from plant_sim.params import (
-    ParameterError,
-    load_params,
-)
-from plant_sim.sweep_store import ResultStore, StoreError
+from studies.tune_space import searched
 from tcu.config import STRATEGY_NAMES, TcuConfigError, load_config
 
 
@@ -91,8 +91,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from plant_sim.cli import UserError
-    from plant_sim.cluster import ClusterError
+    from can_io.command_line import UserError
+    from studies.cluster import ClusterError
 
     for flag in ("conditions", "generations", "population"):
         if getattr(args, flag) < 1:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from can_io import DEFAULT_BITRATE_BIT_S, DEFAULT_DBC_PATH, Codec, ContractError, compute_busload
 from can_io.busload import BUSLOAD_LIMIT_FRACTION
-from tcu.cli import UserError
+from can_io.command_line import UserError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -8,9 +8,9 @@ from pathlib import Path
 
 from can_io.bus import BusOpenError
 from can_io.codec import ContractError
+from can_io.command_line import UserError
 from can_io.lockstep import LockstepError
 from can_io.service_support import in_process_bus_note
-from tcu.cli import UserError
 from tcu.commands.common import add_bus_options, late_run_note
 from tcu.config import TcuConfigError
 from tcu.service import (

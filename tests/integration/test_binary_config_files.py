@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.cli import plant_sim_main, tcu_main
+from spring_amt_tcu.cli import plant_sim_main, tcu_main
 
 COMMANDS = [
     (tcu_main, ["demo", "--config", "{f}"]),

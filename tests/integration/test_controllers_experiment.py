@@ -1,4 +1,4 @@
-"""Table 10 with the TCU's own shift-force strategies driving the plant (cosim.controllers)."""
+"""Table 10 with the TCU's own shift-force strategies driving the plant (studies.controllers)."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from cosim import controllers as ctl
-from cosim.cli import plant_sim_main
 from plant_sim.driver import run_engagement
 from plant_sim.params import load_params
+from spring_amt_tcu.cli import plant_sim_main
+from studies import controllers as ctl
 from tcu.config import TcuConfig
 
 
@@ -133,8 +133,8 @@ def test_with_the_fitted_saturations_jerk_and_work_fall_from_constant_to_the_dua
 
 @pytest.mark.parametrize("phase", [0.0, 0.5, 1.0])
 def test_the_fitted_jerk_order_holds_at_other_tooth_phases(fitted_document, phase) -> None:
-    from cosim.controller_saturations import FittedSaturations, calibration_for
     from plant_sim.params import with_overrides
+    from studies.controller_saturations import FittedSaturations, calibration_for
 
     fitted = FittedSaturations(**fitted_document["fitted_saturations"])
     params = with_overrides(
@@ -154,7 +154,7 @@ def test_the_fitted_jerk_order_holds_at_other_tooth_phases(fitted_document, phas
 
 
 def test_the_fit_finds_the_limit_where_a_rising_ratio_meets_its_goal() -> None:
-    from cosim.controller_saturations import bisect_limit
+    from studies.controller_saturations import bisect_limit
 
     # NaN below 0.05 (the sleeve would not engage), then rising
     def ratio(limit: float) -> float:

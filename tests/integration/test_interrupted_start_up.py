@@ -6,12 +6,12 @@ import importlib
 
 import pytest
 
-import cosim.cli
+import spring_amt_tcu.cli
 
 
 @pytest.mark.parametrize(
     ("main", "command"),
-    [(cosim.cli.tcu_main, "demo"), (cosim.cli.plant_sim_main, "experiment")],
+    [(spring_amt_tcu.cli.tcu_main, "demo"), (spring_amt_tcu.cli.plant_sim_main, "experiment")],
     ids=["tcu", "plant-sim"],
 )
 def test_ctrl_c_while_the_command_loads_ends_with_130_and_no_traceback(

@@ -8,15 +8,16 @@ from pathlib import Path
 
 import pytest
 
-from cosim import shift_grid, shift_tradeoff
 from plant_sim.params import load_params
+from studies import shift_grid, shift_tradeoff
+from studies.commands import shift_grid as shift_grid_command
 from tcu.cli import UserError
 from tcu.config import TcuConfig
 
 
 def parsed(*argv: str) -> argparse.Namespace:
     parser = argparse.ArgumentParser()
-    shift_grid.add_arguments(parser)
+    shift_grid_command.add_arguments(parser)
     return parser.parse_args(list(argv))
 
 
@@ -32,7 +33,7 @@ def test_the_grid_covers_both_directions_three_speeds_three_torques_and_both_syn
 
 
 def test_a_scaled_plant_parameter_is_the_shipped_value_times_the_factor() -> None:
-    params = shift_grid._params(
+    params = shift_grid_command._params(
         parsed("--plant-scale", "powertrain.half_shaft_stiffness_nm_rad=0.7")
     )
     shipped = load_params().powertrain.half_shaft_stiffness_nm_rad
@@ -51,14 +52,14 @@ def test_a_scaled_plant_parameter_is_the_shipped_value_times_the_factor() -> Non
 )
 def test_a_bad_plant_scale_is_refused_in_one_line(argv: tuple[str, ...], message: str) -> None:
     with pytest.raises(UserError, match=message):
-        shift_grid._params(parsed(*argv))
+        shift_grid_command._params(parsed(*argv))
 
 
 def test_an_unwritable_output_directory_is_refused_before_the_run(tmp_path: Path) -> None:
     blocker = tmp_path / "file"
     blocker.write_text("")
     with pytest.raises(UserError, match=r"--out .*cannot write there"):
-        shift_grid.run(parsed("--out", str(blocker / "sub")))
+        shift_grid_command.run(parsed("--out", str(blocker / "sub")))
 
 
 @pytest.mark.parametrize("text", ["", "fast", "3,,x"])
@@ -114,4 +115,4 @@ def test_a_phase_that_never_shifted_leaves_no_worst_figure_behind() -> None:
 @pytest.mark.parametrize("count", ["0", "65"])
 def test_a_phase_count_out_of_range_is_refused_before_the_run(count: str) -> None:
     with pytest.raises(UserError, match=r"--phases must be in \[1, 64\]"):
-        shift_grid.run(parsed("--phases", count))
+        shift_grid_command.run(parsed("--phases", count))

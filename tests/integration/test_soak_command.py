@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim.cli import tcu_main as main
-from cosim.soak import SoakPlan, draw_episode, failure_of
+from spring_amt_tcu.cli import tcu_main as main
+from studies.soak import SoakPlan, draw_episode, failure_of
 from tcu.types import FaultCode, Gear, MotorMode, ShiftPhase, TcuOutputs
 
 

@@ -1,4 +1,4 @@
-"""Robust tuning of a shift-force strategy (cosim/tune*.py): objective, resume, the calibration it
+"""Robust tuning of a shift-force strategy (studies/tune*.py): objective, resume, the calibration it
 writes, and that calibration over the bus."""
 
 from __future__ import annotations
@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import tune, tune_report, tune_space
-from cosim.cli import plant_sim_main
 from cosim.offline import run_offline
 from cosim.run import CosimScenario, run_cosim
 from plant_sim.params import load_params
-from plant_sim.sweep_store import ResultStore
+from spring_amt_tcu.cli import plant_sim_main
+from studies import tune, tune_report, tune_space
+from studies.sweep_store import ResultStore
 from tcu.config import TcuConfig, TcuConfigError, config_from_mapping, load_config
 
 

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import pytest
 
-from plant_sim.cli import main
 from plant_sim.params import (
     DEFAULT_PARAMS_PATH,
     ParameterError,
@@ -16,6 +15,7 @@ from plant_sim.params import (
     params_from_dict,
     with_overrides,
 )
+from spring_amt_tcu.cli import plant_sim_main as main
 
 
 def test_shipped_parameters_load_and_are_frozen() -> None:

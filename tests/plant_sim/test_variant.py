@@ -14,9 +14,9 @@ import pytest
 
 from plant_sim import model as m
 from plant_sim.driver import RPM, run_engagement
-from plant_sim.experiments import run_sweep
 from plant_sim.params import PlantParams, load_params, with_overrides
 from plant_sim.plant import Plant
+from studies.experiments import run_sweep
 
 VARIANT = Path(__file__).parents[2] / "plant_sim" / "data" / "variant_aligned_preloaded.toml"
 NO_DRAG = {

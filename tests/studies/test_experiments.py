@@ -9,10 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from plant_sim import calibration as cal
-from plant_sim.cli import main
-from plant_sim.experiments import run_sweep
 from plant_sim.params import load_params
+from spring_amt_tcu.cli import plant_sim_main as main
+from studies import calibration as cal
+from studies import measured
+from studies.experiments import run_sweep
 
 
 @pytest.fixture(scope="module")
@@ -106,17 +107,17 @@ def test_spring_beats_traditional(params) -> None:
 
 
 def test_measured_data_parses_and_bad_rows_name_the_line(tmp_path: Path) -> None:
-    rows = cal.load_measured()
+    rows = measured.load_measured()
     assert sum(r.fit for r in rows) == 22
     assert {r.table for r in rows} == {"T2", "T5", "T6", "T10"}
-    header = ",".join(cal.COLUMNS)
+    header = ",".join(measured.COLUMNS)
     bad = tmp_path / "bench.csv"
     bad.write_text(f"# bench\n{header}\nB1,spring,engagement,30,150,,t_s_xx,0.1,1,x\n")
-    with pytest.raises(cal.DataError, match=r"line 2.*metric"):
-        cal.load_measured(bad)
+    with pytest.raises(measured.DataError, match=r"line 2.*metric"):
+        measured.load_measured(bad)
     bad.write_text(f"{header}\nB1,spring,engagement,30,150,sleeve.mass_kg=-1,t_s_s,0.1,1,x\n")
-    with pytest.raises(cal.DataError, match=r"sleeve\.mass_kg"):
-        cal.load_measured(bad)
+    with pytest.raises(measured.DataError, match=r"sleeve\.mass_kg"):
+        measured.load_measured(bad)
 
 
 def test_calibration_fits_a_users_bench_data(tmp_path: Path, params) -> None:
@@ -124,17 +125,17 @@ def test_calibration_fits_a_users_bench_data(tmp_path: Path, params) -> None:
     from plant_sim.params import with_overrides
 
     true = with_overrides(params, {"sleeve.axial_damping_n_s_m": 400.0})
-    header = ",".join(cal.COLUMNS)
+    header = ",".join(measured.COLUMNS)
     lines = [header]
     probe = [
-        cal.MeasuredRow("B", "spring", "engagement", 60.0, f, (), "t_s_s", 1.0, True, "")
+        measured.MeasuredRow("B", "spring", "engagement", 60.0, f, (), "t_s_s", 1.0, True, "")
         for f in (150.0, 250.0)
     ]
     for c in cal.evaluate(true, probe, workers=1):
         lines.append(f"B,spring,engagement,60,{c.row.shift_force_n:g},,t_s_s,{c.model:.6f},1,x")
     data = tmp_path / "bench.csv"
     data.write_text("\n".join(lines) + "\n")
-    rows = cal.load_measured(data)
+    rows = measured.load_measured(data)
     res = cal.fit(
         params,
         rows,
@@ -173,7 +174,7 @@ def test_calibration_passes_the_scheduler_to_the_runner(monkeypatch, params) -> 
         return real(specs, 1)
 
     monkeypatch.setattr(cal, "map_points", spy)
-    rows = [r for r in cal.load_measured() if r.table == "T6" and r.metric == "t_s_s"][:1]
+    rows = [r for r in measured.load_measured() if r.table == "T6" and r.metric == "t_s_s"][:1]
     cells = cal.evaluate(params, rows, workers=1, scheduler="tcp://cluster:8786")
     assert seen == ["tcp://cluster:8786"]
     assert math.isfinite(cells[0].model)

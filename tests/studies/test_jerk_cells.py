@@ -7,13 +7,14 @@ import itertools
 
 import pytest
 
-from plant_sim import calibration as cal
 from plant_sim.params import load_params
+from studies import calibration as cal
+from studies import measured
 
 
 @pytest.fixture(scope="module")
 def jerk_cells() -> list[cal.CellReport]:
-    cells = cal.evaluate(load_params(), cal.load_measured(), workers=2)
+    cells = cal.evaluate(load_params(), measured.load_measured(), workers=2)
     return [c for c in cells if c.row.fit and c.row.metric.startswith("jerk")]
 
 

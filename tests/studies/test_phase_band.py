@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from cosim.cli import plant_sim_main as main
-from plant_sim.calibration import load_measured
 from plant_sim.driver import RPM, run_engagement
-from plant_sim.experiments import PHASE_PARAMETER, phase_fractions, run_sweep
 from plant_sim.params import load_params
+from spring_amt_tcu.cli import plant_sim_main as main
+from studies.experiments import PHASE_PARAMETER, phase_fractions, run_sweep
+from studies.measured import load_measured
 
 
 def _json_rows(capsys: pytest.CaptureFixture[str], *args: str) -> list[dict[str, object]]:

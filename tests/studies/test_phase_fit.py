@@ -8,12 +8,13 @@ from pathlib import Path
 
 import pytest
 
-from plant_sim import calibration as cal
-from plant_sim.cli import main
 from plant_sim.driver import RPM, run_engagement
-from plant_sim.experiments import PHASE_PARAMETER
 from plant_sim.params import load_params
-from plant_sim.phase_fit import fit_phases
+from spring_amt_tcu.cli import plant_sim_main as main
+from studies import calibration as cal
+from studies import measured
+from studies.experiments import PHASE_PARAMETER
+from studies.phase_fit import fit_phases
 
 HEADER = "table,synchronizer,run,speed_difference_rpm,shift_force_n,overrides,metric,value,fit,note"
 
@@ -31,7 +32,7 @@ def _data(tmp_path: Path, *lines: str) -> Path:
 
 def test_a_row_measured_at_a_known_phase_gets_that_phase_back(tmp_path: Path) -> None:
     measured_s = _t_s_at(0.3)
-    rows = cal.load_measured(
+    rows = measured.load_measured(
         _data(tmp_path, f"bench,spring,engagement,30,200,,t_s_s,{measured_s:.6f},1,at 0.3")
     )
     (fitted,) = fit_phases(load_params(), rows, workers=1).values()
@@ -44,7 +45,7 @@ def test_a_row_measured_at_a_known_phase_gets_that_phase_back(tmp_path: Path) ->
 
 
 def test_a_row_that_declares_its_phase_keeps_it(tmp_path: Path) -> None:
-    rows = cal.load_measured(
+    rows = measured.load_measured(
         _data(
             tmp_path,
             f"bench,spring,engagement,30,200,{PHASE_PARAMETER}=0.9,t_s_s,0.1,1,declared",
@@ -55,14 +56,14 @@ def test_a_row_that_declares_its_phase_keeps_it(tmp_path: Path) -> None:
 
 
 def test_an_unreachable_t_s_gets_the_nearest_phase_marked_so(tmp_path: Path) -> None:
-    rows = cal.load_measured(_data(tmp_path, "bench,spring,engagement,30,200,,t_s_s,0.01,1,x"))
+    rows = measured.load_measured(_data(tmp_path, "bench,spring,engagement,30,200,,t_s_s,0.01,1,x"))
     (fitted,) = fit_phases(load_params(), rows, workers=1).values()
     assert not fitted.bracketed
     assert 0.0 <= fitted.fraction <= 1.0
 
 
 def test_with_fitted_phases_every_engaging_time_of_tables_5_and_6_is_within_5_percent() -> None:
-    rows = [r for r in cal.load_measured() if r.table in ("T5", "T6")]
+    rows = [r for r in measured.load_measured() if r.table in ("T5", "T6")]
     phases = fit_phases(load_params(), rows, workers=2)
     cells = cal.evaluate(load_params(), rows, workers=2, phases=phases)
     t_s = [c for c in cells if c.row.metric == "t_s_s"]

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from plant_sim import experiments as ex
-from plant_sim.cluster import ClusterError, run_on_dask
 from plant_sim.params import load_params, params_to_dict
-from plant_sim.sweep_store import ResultStore, StoreError, point_key
+from studies import experiments as ex
+from studies.cluster import ClusterError, run_on_dask
+from studies.sweep_store import ResultStore, StoreError
 
 FORCES_N = (150.0, 200.0, 250.0, 300.0)
 
@@ -101,15 +101,15 @@ def test_a_half_written_last_line_runs_again_and_a_damaged_line_is_named(tmp_pat
 
 def test_the_key_follows_the_physics_not_the_label() -> None:
     a, b = _specs()[:2]
-    assert point_key(a) != point_key(b)
+    assert a.key() != b.key()
     relabelled = ex.PointSpec(a.params, shift_force_n=a.shift_force_n, label="other")
-    assert point_key(relabelled) == point_key(a)
+    assert relabelled.key() == a.key()
     stiffer = ex.PointSpec(
         a.params,
         shift_force_n=a.shift_force_n,
         overrides=(("spring.spring_stiffness_nm_rad", 60.0),),
     )
-    assert point_key(stiffer) != point_key(a)
+    assert stiffer.key() != a.key()
 
 
 def test_traces_are_stored_for_plots_and_come_back_equal(tmp_path: Path, monkeypatch) -> None:
@@ -142,12 +142,12 @@ def test_an_unreachable_scheduler_is_one_clear_error() -> None:
 
 
 def test_a_change_of_the_model_code_changes_every_key(monkeypatch) -> None:
-    from plant_sim import sweep_store
+    from studies import sweep_store
 
     spec = _specs()[0]
-    before = point_key(spec)
+    before = spec.key()
     monkeypatch.setitem(sweep_store._FINGERPRINTS, (), "another-model-version")
-    assert point_key(spec) != before
+    assert spec.key() != before
 
 
 def test_a_last_record_without_its_newline_is_not_joined_to_the_next(tmp_path: Path) -> None:
@@ -189,7 +189,7 @@ def test_a_record_on_disk_is_counted_as_kept_when_the_signal_lands_before_it_is_
         real_fsync(fd)
         raise KeyboardInterrupt  # SIGTERM/Ctrl-C just after the line reached the disk
 
-    monkeypatch.setattr("plant_sim.sweep_store.os.fsync", fsync_then_signal)
+    monkeypatch.setattr("studies.sweep_store.os.fsync", fsync_then_signal)
     with pytest.raises(KeyboardInterrupt):
         store.add("b" * 24, "second", {"t_s": 0.2})
     assert len(store) == 1  # this object never counted the second record

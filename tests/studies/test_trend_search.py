@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from plant_sim import trend_search as ts
 from plant_sim.params import ParameterError, load_params
+from studies import trend_search as ts
 
 
 def test_shipped_parameters_hold_eight_directions_and_invert_the_inertia_one() -> None:

@@ -1,0 +1,2 @@
+"""The studies' sub-commands of ``plant-sim`` (``experiment``, ``calibrate``, ``tune``) and
+``tcu soak``."""
