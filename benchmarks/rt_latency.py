@@ -89,7 +89,7 @@ def measure(seconds: float, realtime: bool) -> BenchResult:
     latency_us: list[float] = []
     wait_us: list[float] = []
     work_us: list[float] = []
-    for bus in distinct_buses(tcu.buses):
+    for bus in distinct_buses(tcu.io.buses):
         original_recv = bus.recv
         original_send = bus.send
 

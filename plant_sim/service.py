@@ -37,16 +37,15 @@ import can
 from can_io.bus import (
     BusesConfig,
 )
-from can_io.clock import NS_PER_S, WallClock
+from can_io.clock import Clock
 from can_io.codec import Codec
 from can_io.faulty_bus import FrameFault
 from can_io.lockstep import LockstepConfig
 from can_io.node_io import NodeIo
-from can_io.scheduler import Scheduler
+from can_io.node_runtime import NodeRuntime, NodeTiming
 from can_io.service_support import (
     override_buses,
     read_toml,
-    stop_on_signals,
 )
 from plant_sim.driver import metric_config
 from plant_sim.faults import PlantFaultInjector
@@ -289,6 +288,7 @@ class PlantService:
         codec: Codec | None = None,
         frame_faults: Sequence[FrameFault] = (),
         plant_faults: PlantFaultInjector | None = None,
+        clock: Clock | None = None,
     ) -> None:
         self.config = config
         self.codec = codec or Codec()
@@ -306,107 +306,59 @@ class PlantService:
             self.codec,
             config.nodes,
             config.buses,
-            now_s=lambda: self.now_s,
+            now_s=self.now_s,
             lockstep=config.lockstep if config.time_mode == "lockstep" else None,
             log_path=config.log_path,
             log_channel=config.log_channel,
             frame_faults=frame_faults,
         )
-        self.buses = self.io.buses
-        self.port = self.io.port
-        self._tick_index = 0
-        self._stopped = False
-        self.scheduler: Scheduler | None = None  # real time only
+        # a late real-time tick is not repeated (the scheduler's overrun policy "skip"): the
+        # plant integrates the time since the previous tick, so it stays in real time
+        self.runtime = NodeRuntime(
+            self.io, NodeTiming(TICK_S, first_dt_s=0.0), self._tick, clock=clock
+        )
         self.lag_s = 0.0
-        """Wall time the real-time plant could not simulate (see :meth:`realtime_tick`)."""
-        self._last_realtime_s: float | None = None
+        """Wall time the real-time plant could not simulate (see :meth:`_tick`)."""
 
-    @property
     def now_s(self) -> float:
-        """Service time (s): the ticks done in lockstep, the last tick's wall time in real time
-        (where a late tick is not repeated, so the ticks undercount it)."""
-        if self._last_realtime_s is not None:
-            return self._last_realtime_s
-        return self._tick_index * TICK_S
+        """Service time (s) since the first tick."""
+        return self.runtime.now_s()
 
-    def start(self) -> None:
-        if self.port is not None:
-            self.port.announce()
+    def _tick(self, frames: list[can.Message], now_s: float, dt_s: float) -> None:
+        """One tick at ``now_s``: the plant advances by ``dt_s``, but in real time by at most
+        :data:`REALTIME_STEP_MAX_S`: a plant that cannot keep up (a slow machine, a stalled
+        process) falls behind by the rest, counted in :attr:`lag_s`, instead of integrating
+        ever longer steps with stale commands."""
+        if dt_s > REALTIME_STEP_MAX_S and not self.io.lockstep:
+            self.lag_s += dt_s - REALTIME_STEP_MAX_S
+            dt_s = REALTIME_STEP_MAX_S
 
-    def _tick(self, frames: list[can.Message], now_s: float, dt_s: float | None = None) -> None:
         def step(received: list[can.Message]) -> list[can.Message]:
             self.nodes.receive(received, now_s)
             return self.nodes.tick(now_s, dt_s)
 
         self.io.exchange(frames, now_s, step)
 
+    def start(self) -> None:
+        """Announce these nodes to their lockstep peers (no-op in real time)."""
+        self.runtime.start()
+
     def lockstep_tick(self) -> None:
         """One lockstep tick (see :mod:`can_io.lockstep`)."""
-        assert self.port is not None, "lockstep_tick needs time_mode = lockstep"
-        k = self._tick_index
-        frames = self.port.begin_tick(k)
-        self._tick(frames, k * TICK_S, 0.0 if k == 0 else TICK_S)
-        self.port.end_tick(k)
-        self._tick_index += 1
-
-    def realtime_tick(self, now_s: float) -> None:
-        """One real-time tick at wall time ``now_s`` (s since start).
-
-        The plant advances by the wall time since the previous tick, but by at most
-        :data:`REALTIME_STEP_MAX_S`: a plant that cannot keep up (a slow machine, a stalled
-        process) falls behind by the rest, counted in :attr:`lag_s`, instead of integrating ever
-        longer steps with stale commands.
-        """
-        frames = self.io.pending()
-        if self._last_realtime_s is None:
-            dt_s = 0.0
-        else:
-            elapsed_s = max(0.0, now_s - self._last_realtime_s)
-            dt_s = min(elapsed_s, REALTIME_STEP_MAX_S)
-            self.lag_s += elapsed_s - dt_s
-        self._last_realtime_s = now_s
-        self._tick(frames, now_s, dt_s)
-        self._tick_index += 1
+        self.runtime.lockstep_tick()
 
     def run(self, duration_s: float | None = None) -> None:
         """Run until the duration or SIGINT/SIGTERM."""
-        duration_s = duration_s if duration_s is not None else self.config.duration_s
-        with stop_on_signals(self.request_stop):
-            if self.port is not None:
-                ticks = None if duration_s is None else round(duration_s / TICK_S)
-                self.start()
-                while not self._stopped and (ticks is None or self._tick_index < ticks):
-                    self.lockstep_tick()
-            else:
-                self._run_realtime(duration_s)
-
-    def _run_realtime(self, duration_s: float | None) -> None:
-        # the fixed-rate executive the TCU runs on; a late tick is not repeated (its overrun
-        # policy "skip"): the plant integrates the real elapsed time, so it stays in real time
-        clock = WallClock()
-        scheduler = Scheduler(clock, TICK_S, overrun_policy="skip")
-        self.scheduler = scheduler
-        start_ns = clock.now_ns()
-
-        def plant_task(_deadline_ns: int) -> None:
-            if self._stopped:
-                scheduler.stop()
-                return
-            self.realtime_tick((clock.now_ns() - start_ns) / NS_PER_S)
-
-        scheduler.add_task("plant", TICK_S, plant_task)
-        scheduler.run(duration_s=duration_s)
+        self.runtime.run(duration_s if duration_s is not None else self.config.duration_s)
 
     @property
     def overruns(self) -> int:
         """Real-time ticks that ended after the next one was due."""
-        return self.scheduler.overruns if self.scheduler is not None else 0
+        return self.runtime.scheduler.overruns
 
     def request_stop(self) -> None:
         """Ask the loop to end after the current tick (signal-safe)."""
-        self._stopped = True
-        if self.scheduler is not None:
-            self.scheduler.stop()
+        self.runtime.request_stop()
 
     def shift_results(self) -> list[ShiftResult]:
         """KPIs of every shift the driver requested, each from its request to the next one."""

@@ -1,13 +1,14 @@
-"""The TCU service: buses, the fixed-rate scheduler and :class:`~tcu.node.TcuNode`, in one of
-two time modes with the same code.
+"""The TCU service: its configuration and :class:`~tcu.node.TcuNode` on the node runtime both
+services share (:mod:`can_io.node_runtime`: buses, clock, fixed-rate scheduler, lockstep), in
+one of two time modes with the same code.
 
-* ``realtime``: a :class:`~can_io.clock.WallClock` drives the scheduler at the base period; each
-  control tick reads whatever frames have arrived, runs the node and sends what is due. This
-  is how the TCU runs against hardware or a free-running plant on a HIL rig.
-* ``lockstep``: a :class:`~can_io.clock.ManualClock` drives the same scheduler; before each tick
-  the :class:`~can_io.lockstep.LockstepPort` waits until every peer finished the previous tick
-  and hands over exactly the frames they sent in it. Simulated time advances one base period
-  per tick, so a run is reproducible bit for bit whatever the machine speed.
+* ``realtime``: a wall clock drives the scheduler at the base period; each control tick reads
+  whatever frames have arrived, runs the node and sends what is due. This is how the TCU runs
+  against hardware or a free-running plant on a HIL rig.
+* ``lockstep``: a manual clock drives the same scheduler; before each tick the lockstep port
+  waits until every peer finished the previous tick and hands over exactly the frames they
+  sent in it. Simulated time advances one base period per tick, so a run is reproducible bit
+  for bit whatever the machine speed.
 
 Configuration is one TOML file: ``[buses.act]``/``[buses.pt]`` (python-can keys, see
 :class:`can_io.bus.BusConfig`), ``[service]`` (time mode, log, duration, lockstep timeouts) and
@@ -27,17 +28,14 @@ import can
 from can_io.bus import (
     BusesConfig,
 )
-from can_io.clock import NS_PER_S, Clock, ManualClock, WallClock, apply_realtime
+from can_io.clock import NS_PER_S, RealtimeReport
 from can_io.codec import Codec
 from can_io.faulty_bus import FrameFault
 from can_io.lockstep import LockstepConfig
 from can_io.node_io import NodeIo
+from can_io.node_runtime import NodeRuntime, NodeTiming, RealtimeSettings
 from can_io.scheduler import Scheduler
-from can_io.service_support import (
-    override_buses,
-    read_toml,
-    stop_on_signals,
-)
+from can_io.service_support import override_buses, read_toml
 from tcu.config import TcuConfig, TcuConfigError, config_from_mapping
 from tcu.node import NODE_NAME, HealthFigures, TcuNode
 from tcu.records import ShiftRecorder
@@ -176,18 +174,8 @@ class TcuService:
         self.config = config
         self.codec = codec or Codec()
         calibration = config.calibration
-        self.base_period_s = calibration.scheduler.base_period_s
-        self.clock: Clock
-        if config.time_mode == "lockstep":
-            self.clock = ManualClock()
-        else:
-            self.clock = WallClock(calibration.scheduler.spin_window_s)
-        self.scheduler = Scheduler(
-            self.clock,
-            self.base_period_s,
-            overrun_policy=calibration.scheduler.overrun_policy,
-            stats_window=calibration.scheduler.stats_window,
-        )
+        sched = calibration.scheduler
+        self.base_period_s = sched.base_period_s
         self.node = TcuNode(self.codec, calibration, health=self._health)
         self.lost_peers: list[str] = []
         self.io = NodeIo(
@@ -201,33 +189,42 @@ class TcuService:
             frame_faults=frame_faults,
             on_peer_lost=self.lost_peers.append,
         )
-        self.buses = self.io.buses
+        timing = NodeTiming(
+            self.base_period_s,
+            first_dt_s=self.base_period_s,
+            overrun_policy=sched.overrun_policy,
+            stats_window=sched.stats_window,
+            spin_window_s=sched.spin_window_s,
+            realtime=RealtimeSettings(
+                sched.realtime_priority, sched.cpu_affinity, sched.gc_freeze, sched.timer_slack_ns
+            ),
+        )
+        self.runtime = NodeRuntime(self.io, timing, self._tick)
         try:
             self.records = ShiftRecorder(record_path) if record_path is not None else None
         except OSError as exc:
             self.io.close()
             raise ServiceConfigError(f"service.records: cannot open {record_path}: {exc}") from None
-        self.port = self.io.port
         self.on_phase = on_phase
         self.phase_changes: list[PhaseChange] = []
         self.fault_changes: list[tuple[float, FaultCode]] = []
         """(time, code) each time the fault code shown in TCU_Status changes."""
-        self._pending: list[can.Message] = []
-        self._anchor_ns: int | None = None
-        self._last_deadline_ns: int | None = None
-        self._tick_index = 0
-        self._stopped = False
-        self.scheduler.add_task("control", self.base_period_s, self._control_task)
         self.on_report = on_report
         if on_report is not None:
-            self.scheduler.add_task("report", report_period_s, lambda _ns: on_report(self))
+            self.runtime.add_task("report", report_period_s, lambda _ns: on_report(self))
 
-    # ----------------------------------------------------------------- time
+    @property
+    def scheduler(self) -> Scheduler:
+        return self.runtime.scheduler
+
+    @property
+    def realtime_report(self) -> RealtimeReport | None:
+        """What the operating system granted of the real-time settings (real time, once run)."""
+        return self.runtime.realtime_report
+
     def now_s(self) -> float:
         """Service time (s) since the first tick."""
-        if self._anchor_ns is None:
-            return 0.0
-        return (self.clock.now_ns() - self._anchor_ns) / NS_PER_S
+        return self.runtime.now_s()
 
     def _health(self) -> HealthFigures:
         return HealthFigures(
@@ -236,21 +233,7 @@ class TcuService:
         )
 
     # ----------------------------------------------------------------- the tick
-    def _control_task(self, deadline_ns: int) -> None:
-        if self._anchor_ns is None:
-            self._anchor_ns = deadline_ns
-        now_s = (deadline_ns - self._anchor_ns) / NS_PER_S
-        dt_s = (
-            self.base_period_s
-            if self._last_deadline_ns is None
-            else (deadline_ns - self._last_deadline_ns) / NS_PER_S
-        )
-        self._last_deadline_ns = deadline_ns
-        if self.port is None:
-            frames = self.io.pending()
-        else:
-            frames, self._pending = self._pending, []
-
+    def _tick(self, frames: list[can.Message], now_s: float, dt_s: float) -> None:
         def step(received: list[can.Message]) -> list[can.Message]:
             self.node.receive(received, now_s)
             return self.node.tick(now_s, dt_s)
@@ -269,44 +252,22 @@ class TcuService:
         if fault is not (self.fault_changes[-1][1] if self.fault_changes else FaultCode.NONE):
             self.fault_changes.append((now_s, fault))
 
+    # ----------------------------------------------------------------- running
     def start(self) -> None:
         """Announce this node to its lockstep peers (no-op in real time)."""
-        if self.port is not None:
-            self.port.announce()
+        self.runtime.start()
 
     def lockstep_tick(self) -> None:
         """One lockstep tick: wait for the peers' previous tick, run, tell the peers."""
-        assert self.port is not None, "lockstep_tick needs time_mode = lockstep"
-        k = self._tick_index
-        self._pending = self.port.begin_tick(k)
-        self.scheduler.run_tick()
-        self.port.end_tick(k)
-        self._tick_index += 1
+        self.runtime.lockstep_tick()
 
-    # ----------------------------------------------------------------- running
     def run(self, duration_s: float | None = None) -> None:
         """Run until ``duration_s`` (or the configured duration) or SIGINT/SIGTERM."""
-        duration_s = duration_s if duration_s is not None else self.config.duration_s
-        with stop_on_signals(self.request_stop):
-            if self.port is None:
-                sched = self.config.calibration.scheduler
-                self.realtime_report = apply_realtime(
-                    sched.realtime_priority,
-                    sched.cpu_affinity,
-                    sched.gc_freeze,
-                    sched.timer_slack_ns,
-                )
-                self.scheduler.run(duration_s=duration_s)
-            else:
-                self.start()
-                ticks = None if duration_s is None else round(duration_s / self.base_period_s)
-                while not self._stopped and (ticks is None or self._tick_index < ticks):
-                    self.lockstep_tick()
+        self.runtime.run(duration_s if duration_s is not None else self.config.duration_s)
 
     def request_stop(self) -> None:
         """Ask the loop to end after the current tick (signal-safe)."""
-        self._stopped = True
-        self.scheduler.stop()
+        self.runtime.request_stop()
 
     def close(self) -> None:
         """Send the safe command frames once, flush the log, release the buses."""

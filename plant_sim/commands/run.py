@@ -11,9 +11,9 @@ from pathlib import Path
 
 from can_io.bus import BusOpenError
 from can_io.codec import ContractError
+from can_io.command_line import UserError
 from can_io.lockstep import LockstepError
 from can_io.service_support import in_process_bus_note
-from plant_sim.cli import UserError
 from plant_sim.nodes import PLAYABLE_NODES
 from plant_sim.params import ParameterError
 from plant_sim.service import (
@@ -129,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
                 f"max|jerk|={m.jerk_max_m_s3:.2f} m/s^3 W={m.work_j:.3f} J"
             )
         print(
-            f"stopped at {service.now_s:.3f} s; "
+            f"stopped at {service.now_s():.3f} s; "
             f"actuator safe stops {service.nodes.safe_stop_events}"
             + (f"; fell behind real time by {service.lag_s:.3f} s" if service.lag_s > 0 else ""),
             flush=True,
