@@ -36,22 +36,22 @@ class Mutant:
 
 
 MUTANTS = (
-    # ---- tooth-butt handling (tcu/sequencer/sequencer.py)
+    # ---- tooth-butt handling (tcu/sequencer/tooth_butt.py)
     Mutant(
         "tooth_butt_never_detected",
-        "tcu/sequencer/sequencer.py",
+        "tcu/sequencer/tooth_butt.py",
         "if self.butt_s < tb.stall_time_s - TIME_EPS_S:",
         "if True:",
     ),
     Mutant(
         "tooth_butt_never_pulsed_through_synchronism",
-        "tcu/sequencer/sequencer.py",
-        "return self.butt_through or alternate",
+        "tcu/sequencer/tooth_butt.py",
+        "return self.through or alternate",
         "return alternate",
     ),
     Mutant(
         "tooth_butt_weak_push_never_boosted",
-        "tcu/sequencer/sequencer.py",
+        "tcu/sequencer/tooth_butt.py",
         "self.push_boost = self.push_boost or self.stall_s >= tb.stall_time_s - TIME_EPS_S",
         "self.push_boost = False",
     ),
@@ -268,8 +268,8 @@ MUTANTS = (
     ),
     Mutant(
         "plausibility_debounce_never_elapses",
-        "tcu/sequencer/sequencer.py",
-        "if self.implausible_s >= cfg.sequencer.plausibility_debounce_s - TIME_EPS_S:",
+        "tcu/sequencer/plausibility.py",
+        "if self.implausible_s >= self.sequencer.plausibility_debounce_s - TIME_EPS_S:",
         "if self.implausible_s >= 1000.0:",
     ),
     Mutant(
@@ -385,6 +385,8 @@ def main(argv: list[str] | None = None) -> int:
         nargs="*",
         default=[
             "tests/tcu/test_tcu_core.py",
+            "tests/tcu/test_actuator_readings_in_the_core.py",
+            "tests/tcu/test_core_bad_inputs.py",
             "tests/tcu/test_actuator_checks.py",
             "tests/tcu/test_tcu_guard.py",
             "tests/tcu/test_force_echo.py",

@@ -14,7 +14,28 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from tcu.types import ActuatorState, InverterState, MotorMode, ShiftRequest, TcuInputs, TcuOutputs
+from tcu.config import SequencerConfig, TcuConfig
+from tcu.core import TcuCore
+from tcu.types import (
+    ActuatorState,
+    InverterState,
+    MotorMode,
+    ShiftPhase,
+    ShiftRequest,
+    TcuInputs,
+    TcuOutputs,
+)
+
+# the phases of a healthy shift, from the old gear to the new one
+FULL_SHIFT = [
+    ShiftPhase.IN_GEAR,
+    ShiftPhase.TORQUE_REDUCTION,
+    ShiftPhase.DISENGAGE,
+    ShiftPhase.SPEED_SYNC,
+    ShiftPhase.ENGAGE,
+    ShiftPhase.TORQUE_RESTORE,
+    ShiftPhase.IN_GEAR,
+]
 
 
 @dataclass
@@ -191,3 +212,24 @@ def run_until(
         if out.phase is phase:
             return history
     raise AssertionError(f"{phase} not reached within {limit_s} s; last {history[-1].phase}")
+
+
+def phases(history: list[TcuOutputs]) -> list[ShiftPhase]:
+    sequence: list[ShiftPhase] = []
+    for out in history:
+        if not sequence or sequence[-1] is not out.phase:
+            sequence.append(out.phase)
+    return sequence
+
+
+def started(config: TcuConfig | None = None, **plant: object) -> tuple[TcuCore, ToyPlant]:
+    core = TcuCore(config)
+    toy = ToyPlant(**plant)  # type: ignore[arg-type]
+    run(core, toy, 0.05)
+    assert core.phase is ShiftPhase.IN_GEAR
+    return core, toy
+
+
+def without_position_step_check() -> TcuConfig:
+    """The debounced checks alone: a teleported toy sleeve is also a position step."""
+    return TcuConfig(sequencer=SequencerConfig(position_step_accel_max_m_s2=1e9))
