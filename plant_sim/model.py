@@ -8,6 +8,7 @@ force positive pushes towards gear 2. See docs/model.md for the equations.
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -70,174 +71,90 @@ SYNC_SPRING, SYNC_CONE = 0, 1
 METHOD_SYMPLECTIC_EULER, METHOD_RK4 = 0, 1
 
 # ---------------------------------------------------------------- packed parameter vector p
-_P_NAMES = [
-    "jm",
-    "jg",
-    "js",
-    "jd",
-    "jw",
-    "jv",
-    "i1",
-    "i2",
-    "i0",
-    "k1",
-    "c1",
-    "k2",
-    "c2",
-    "k3",
-    "c3",
-    "k4",
-    "c4",
-    "cg",
-    "cd",
-    "mass",
-    "r",
-    "f",
-    "cdA",
-    "rho",
-    "grade",
-    "g",
-    "ms",
-    "cs",
-    "det_f",
-    "det_w",
-    "u_r0",
-    "u_d0",
-    "u_stop",
-    "u_det",
-    "band",
-    "k_end",
-    "c_end",
-    "N",
-    "n",
-    "beta",
-    "hch",
-    "hchd",
-    "Rr",
-    "Rd",
-    "cr",
-    "cd_cl",
-    "k_sg",
-    "c_sg",
-    "k_sd",
-    "c_sd",
-    "d_ramp",
-    "mu_r",
-    "mu_d",
-    "mu_fl",
-    "v_eps",
-    "jr_sp",
-    "k_sp",
-    "c_sp",
-    "lim",
-    "k_lim",
-    "c_lim",
-    "doff",
-    "jr_cone",
-    "idx",
-    "k_lug",
-    "c_lug",
-    "mu_c",
-    "Rc",
-    "alpha",
-    "f_ps",
-    "u_ps",
-    "w_eps",
-    "f_max",
-    "tau_act",
-    "t_max",
-    "p_max",
-    "tau_inv",
-    "kp",
-    "ki",
-    "pre",
-    "beta_d",
-]
-P = {name: i for i, name in enumerate(_P_NAMES)}
-NP = len(_P_NAMES)
-(
-    P_JM,
-    P_JG,
-    P_JS,
-    P_JD,
-    P_JW,
-    P_JV,
-    P_I1,
-    P_I2,
-    P_I0,
-    P_K1,
-    P_C1,
-    P_K2,
-    P_C2,
-    P_K3,
-    P_C3,
-    P_K4,
-    P_C4,
-    P_CG,
-    P_CD,
-    P_MASS,
-    P_R,
-    P_F,
-    P_CDA,
-    P_RHO,
-    P_GRADE,
-    P_G,
-    P_MS,
-    P_CS,
-    P_DETF,
-    P_DETW,
-    P_UR0,
-    P_UD0,
-    P_USTOP,
-    P_UDET,
-    P_BAND,
-    P_KEND,
-    P_CEND,
-    P_N,
-    P_EXP,
-    P_BETA,
-    P_HCH,
-    P_HCHD,
-    P_RR,
-    P_RD,
-    P_CR,
-    P_CDCL,
-    P_KSG,
-    P_CSG,
-    P_KSD,
-    P_CSD,
-    P_DRAMP,
-    P_MUR,
-    P_MUD,
-    P_MUFL,
-    P_VEPS,
-    P_JRSP,
-    P_KSP,
-    P_CSP,
-    P_LIM,
-    P_KLIM,
-    P_CLIM,
-    P_DOFF,
-    P_JRCONE,
-    P_IDX,
-    P_KLUG,
-    P_CLUG,
-    P_MUC,
-    P_RC,
-    P_ALPHA,
-    P_FPS,
-    P_UPS,
-    P_WEPS,
-    P_FMAX,
-    P_TAUACT,
-    P_TMAX,
-    P_PMAX,
-    P_TAUINV,
-    P_KP,
-    P_KI,
-    P_PRE,
-    P_BETAD,
-) = range(NP)
+_next_index = itertools.count().__next__
+# one index per parameter, in the order of the vector; NP is its length
+P_JM = _next_index()
+P_JG = _next_index()
+P_JS = _next_index()
+P_JD = _next_index()
+P_JW = _next_index()
+P_JV = _next_index()
+P_I1 = _next_index()
+P_I2 = _next_index()
+P_I0 = _next_index()
+P_K1 = _next_index()
+P_C1 = _next_index()
+P_K2 = _next_index()
+P_C2 = _next_index()
+P_K3 = _next_index()
+P_C3 = _next_index()
+P_K4 = _next_index()
+P_C4 = _next_index()
+P_CG = _next_index()
+P_CD = _next_index()
+P_MASS = _next_index()
+P_R = _next_index()
+P_F = _next_index()
+P_CDA = _next_index()
+P_RHO = _next_index()
+P_GRADE = _next_index()
+P_G = _next_index()
+P_MS = _next_index()
+P_CS = _next_index()
+P_DETF = _next_index()
+P_DETW = _next_index()
+P_UR0 = _next_index()
+P_UD0 = _next_index()
+P_USTOP = _next_index()
+P_UDET = _next_index()
+P_BAND = _next_index()
+P_KEND = _next_index()
+P_CEND = _next_index()
+P_N = _next_index()
+P_EXP = _next_index()
+P_BETA = _next_index()
+P_HCH = _next_index()
+P_HCHD = _next_index()
+P_RR = _next_index()
+P_RD = _next_index()
+P_CR = _next_index()
+P_CDCL = _next_index()
+P_KSG = _next_index()
+P_CSG = _next_index()
+P_KSD = _next_index()
+P_CSD = _next_index()
+P_DRAMP = _next_index()
+P_MUR = _next_index()
+P_MUD = _next_index()
+P_MUFL = _next_index()
+P_VEPS = _next_index()
+P_JRSP = _next_index()
+P_KSP = _next_index()
+P_CSP = _next_index()
+P_LIM = _next_index()
+P_KLIM = _next_index()
+P_CLIM = _next_index()
+P_DOFF = _next_index()
+P_JRCONE = _next_index()
+P_IDX = _next_index()
+P_KLUG = _next_index()
+P_CLUG = _next_index()
+P_MUC = _next_index()
+P_RC = _next_index()
+P_ALPHA = _next_index()
+P_FPS = _next_index()
+P_UPS = _next_index()
+P_WEPS = _next_index()
+P_FMAX = _next_index()
+P_TAUACT = _next_index()
+P_TMAX = _next_index()
+P_PMAX = _next_index()
+P_TAUINV = _next_index()
+P_KP = _next_index()
+P_KI = _next_index()
+P_PRE = _next_index()
+P_BETAD = _next_index()
+NP = _next_index()
 
 
 def pack_params(params: PlantParams) -> np.ndarray:
@@ -251,92 +168,91 @@ def pack_params(params: PlantParams) -> np.ndarray:
     )
     act, inv = params.actuator, params.inverter
     jv = veh.mass_kg * veh.wheel_radius_m**2 + veh.tyre_inertia_kg_m2
-    values = {
-        "jm": pt.em_inertia_kg_m2,
-        "jg": pt.input_inertia_kg_m2,
-        "js": pt.output_inertia_kg_m2,
-        "jd": pt.final_drive_inertia_kg_m2,
-        "jw": pt.wheel_inertia_kg_m2,
-        "jv": jv,
-        "i1": pt.gear1_ratio,
-        "i2": pt.gear2_ratio,
-        "i0": pt.final_drive_ratio,
-        "k1": pt.input_shaft_stiffness_nm_rad,
-        "c1": pt.input_shaft_damping_nm_s_rad,
-        "k2": pt.output_shaft_stiffness_nm_rad,
-        "c2": pt.output_shaft_damping_nm_s_rad,
-        "k3": pt.half_shaft_stiffness_nm_rad,
-        "c3": pt.half_shaft_damping_nm_s_rad,
-        "k4": pt.tyre_stiffness_nm_rad,
-        "c4": pt.tyre_damping_nm_s_rad,
-        "cg": pt.em_drag_nm_s_rad,
-        "cd": pt.final_drive_drag_nm_s_rad,
-        "mass": veh.mass_kg,
-        "r": veh.wheel_radius_m,
-        "f": veh.rolling_resistance_coeff,
-        "cdA": veh.drag_coeff * veh.frontal_area_m2,
-        "rho": veh.air_density_kg_m3,
-        "grade": veh.grade_rad,
-        "g": veh.gravity_m_s2,
-        "ms": sl.mass_kg,
-        "cs": sl.axial_damping_n_s_m,
-        "det_f": sl.detent_peak_force_n,
-        "det_w": sl.detent_width_m,
-        "u_r0": sl.ring_entry_m,
-        "u_d0": sl.dog_entry_m,
-        "u_stop": sl.engaged_position_m,
-        "u_det": sl.engaged_detect_m,
-        "band": sl.neutral_band_m,
-        "k_end": sl.end_stop_stiffness_n_m,
-        "c_end": sl.end_stop_damping_n_s_m,
-        "N": float(sl.teeth),
-        "n": sl.contact_exponent,
-        "beta": sl.chamfer_half_angle_rad,
-        "hch": sl.chamfer_depth_m,
-        "hchd": sl.dog_chamfer_depth_m,
-        "Rr": sl.ring_contact_radius_m,
-        "Rd": sl.dog_contact_radius_m,
-        "cr": sl.ring_clearance_m,
-        "cd_cl": sl.dog_clearance_m,
-        "k_sg": sl.ring_contact_stiffness_n_m,
-        "c_sg": sl.ring_contact_damping_n_s_m,
-        "k_sd": sl.dog_contact_stiffness_n_m,
-        "c_sd": sl.dog_contact_damping_n_s_m,
-        "d_ramp": sl.damping_ramp_m,
-        "mu_r": sl.ring_chamfer_friction,
-        "mu_d": sl.dog_chamfer_friction,
-        "mu_fl": sl.flank_friction,
-        "v_eps": sl.friction_speed_m_s,
-        "jr_sp": sp.ring_inertia_kg_m2,
-        "k_sp": sp.spring_stiffness_nm_rad,
-        "c_sp": sp.spring_damping_nm_s_rad,
-        "lim": sp.limiter_angle_rad,
-        "k_lim": sp.limiter_stiffness_nm_rad,
-        "c_lim": sp.limiter_damping_nm_s_rad,
-        "doff": sp.dog_offset_fraction * math.pi / sl.teeth,
-        "jr_cone": cn.ring_inertia_kg_m2,
-        "idx": cn.index_angle_rad,
-        "k_lug": cn.lug_stiffness_nm_rad,
-        "c_lug": cn.lug_damping_nm_s_rad,
-        "mu_c": cn.cone_friction_coeff,
-        "Rc": cn.cone_radius_m,
-        "alpha": cn.cone_half_angle_rad,
-        "f_ps": cn.presync_force_n,
-        "u_ps": cn.presync_start_m,
-        "w_eps": cn.friction_speed_rad_s,
-        "f_max": act.force_limit_n,
-        "tau_act": act.time_constant_s,
-        "t_max": inv.torque_limit_nm,
-        "p_max": inv.power_limit_w,
-        "tau_inv": inv.time_constant_s,
-        "kp": inv.speed_kp_nm_s_rad,
-        "ki": inv.speed_ki_nm_rad,
-        "pre": sp.preload_torque_nm,
-        "beta_d": sl.dog_chamfer_half_angle_rad,
-    }
-    p = np.empty(NP)
-    for name, i in P.items():
-        p[i] = float(values[name])
+    p = np.full(NP, np.nan)
+    p[P_JM] = pt.em_inertia_kg_m2
+    p[P_JG] = pt.input_inertia_kg_m2
+    p[P_JS] = pt.output_inertia_kg_m2
+    p[P_JD] = pt.final_drive_inertia_kg_m2
+    p[P_JW] = pt.wheel_inertia_kg_m2
+    p[P_JV] = jv
+    p[P_I1] = pt.gear1_ratio
+    p[P_I2] = pt.gear2_ratio
+    p[P_I0] = pt.final_drive_ratio
+    p[P_K1] = pt.input_shaft_stiffness_nm_rad
+    p[P_C1] = pt.input_shaft_damping_nm_s_rad
+    p[P_K2] = pt.output_shaft_stiffness_nm_rad
+    p[P_C2] = pt.output_shaft_damping_nm_s_rad
+    p[P_K3] = pt.half_shaft_stiffness_nm_rad
+    p[P_C3] = pt.half_shaft_damping_nm_s_rad
+    p[P_K4] = pt.tyre_stiffness_nm_rad
+    p[P_C4] = pt.tyre_damping_nm_s_rad
+    p[P_CG] = pt.em_drag_nm_s_rad
+    p[P_CD] = pt.final_drive_drag_nm_s_rad
+    p[P_MASS] = veh.mass_kg
+    p[P_R] = veh.wheel_radius_m
+    p[P_F] = veh.rolling_resistance_coeff
+    p[P_CDA] = veh.drag_coeff * veh.frontal_area_m2
+    p[P_RHO] = veh.air_density_kg_m3
+    p[P_GRADE] = veh.grade_rad
+    p[P_G] = veh.gravity_m_s2
+    p[P_MS] = sl.mass_kg
+    p[P_CS] = sl.axial_damping_n_s_m
+    p[P_DETF] = sl.detent_peak_force_n
+    p[P_DETW] = sl.detent_width_m
+    p[P_UR0] = sl.ring_entry_m
+    p[P_UD0] = sl.dog_entry_m
+    p[P_USTOP] = sl.engaged_position_m
+    p[P_UDET] = sl.engaged_detect_m
+    p[P_BAND] = sl.neutral_band_m
+    p[P_KEND] = sl.end_stop_stiffness_n_m
+    p[P_CEND] = sl.end_stop_damping_n_s_m
+    p[P_N] = float(sl.teeth)
+    p[P_EXP] = sl.contact_exponent
+    p[P_BETA] = sl.chamfer_half_angle_rad
+    p[P_HCH] = sl.chamfer_depth_m
+    p[P_HCHD] = sl.dog_chamfer_depth_m
+    p[P_RR] = sl.ring_contact_radius_m
+    p[P_RD] = sl.dog_contact_radius_m
+    p[P_CR] = sl.ring_clearance_m
+    p[P_CDCL] = sl.dog_clearance_m
+    p[P_KSG] = sl.ring_contact_stiffness_n_m
+    p[P_CSG] = sl.ring_contact_damping_n_s_m
+    p[P_KSD] = sl.dog_contact_stiffness_n_m
+    p[P_CSD] = sl.dog_contact_damping_n_s_m
+    p[P_DRAMP] = sl.damping_ramp_m
+    p[P_MUR] = sl.ring_chamfer_friction
+    p[P_MUD] = sl.dog_chamfer_friction
+    p[P_MUFL] = sl.flank_friction
+    p[P_VEPS] = sl.friction_speed_m_s
+    p[P_JRSP] = sp.ring_inertia_kg_m2
+    p[P_KSP] = sp.spring_stiffness_nm_rad
+    p[P_CSP] = sp.spring_damping_nm_s_rad
+    p[P_LIM] = sp.limiter_angle_rad
+    p[P_KLIM] = sp.limiter_stiffness_nm_rad
+    p[P_CLIM] = sp.limiter_damping_nm_s_rad
+    p[P_DOFF] = sp.dog_offset_fraction * math.pi / sl.teeth
+    p[P_JRCONE] = cn.ring_inertia_kg_m2
+    p[P_IDX] = cn.index_angle_rad
+    p[P_KLUG] = cn.lug_stiffness_nm_rad
+    p[P_CLUG] = cn.lug_damping_nm_s_rad
+    p[P_MUC] = cn.cone_friction_coeff
+    p[P_RC] = cn.cone_radius_m
+    p[P_ALPHA] = cn.cone_half_angle_rad
+    p[P_FPS] = cn.presync_force_n
+    p[P_UPS] = cn.presync_start_m
+    p[P_WEPS] = cn.friction_speed_rad_s
+    p[P_FMAX] = act.force_limit_n
+    p[P_TAUACT] = act.time_constant_s
+    p[P_TMAX] = inv.torque_limit_nm
+    p[P_PMAX] = inv.power_limit_w
+    p[P_TAUINV] = inv.time_constant_s
+    p[P_KP] = inv.speed_kp_nm_s_rad
+    p[P_KI] = inv.speed_ki_nm_rad
+    p[P_PRE] = sp.preload_torque_nm
+    p[P_BETAD] = sl.dog_chamfer_half_angle_rad
+    unset = np.flatnonzero(np.isnan(p))
+    if unset.size:
+        raise ValueError(f"parameter vector: indices {unset.tolist()} not set (or NaN)")
     return p
 
 
