@@ -3,9 +3,11 @@
 This is the only module that imports cantools. Everything else in the project sees the
 contract through :class:`Codec`, :class:`MessageSpec` and :class:`SignalSpec`.
 
-Hot-path notes: the cantools ``Message`` objects are looked up once at construction, encode
-and decode run with ``scaling=True``, ``decode_choices=False`` and ``strict=False`` (physical
-ranges are enforced here by clamping before encoding, so cantools never raises in the loop).
+Hot path: each message's payload is packed and unpacked by functions generated from its
+layout at construction (:mod:`can_io.packing`), bit for bit what cantools' encode and decode
+give with ``scaling=True``, ``decode_choices=False`` and ``strict=False``; a message with a
+signal they do not cover (Motorola byte order, float) goes through cantools. Physical ranges
+are enforced here by clamping before encoding, so nothing raises in the loop.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +24,7 @@ import cantools
 import cantools.database
 
 from can_io import e2e
+from can_io.packing import EncodedSignal, Encoder, layouts_of, make_encoder, make_unpacker
 
 DEFAULT_DBC_PATH = Path(__file__).resolve().parent / "data" / "spring_amt.dbc"
 """The project's CAN contract."""
@@ -84,11 +88,11 @@ class MessageSpec:
     signals: tuple[SignalSpec, ...]
     comment: str
 
-    @property
+    @cached_property  # asked per frame by the TX path: computed once
     def signal_names(self) -> tuple[str, ...]:
         return tuple(signal.name for signal in self.signals)
 
-    @property
+    @cached_property
     def application_signal_names(self) -> tuple[str, ...]:
         """Signal names without the E2E CRC and counter (those belong to the codec)."""
         skip = (self.e2e.crc_signal, self.e2e.counter_signal) if self.e2e else ()
@@ -128,7 +132,16 @@ def _enum_attribute(db_dbc: Any, message: Any, name: str) -> str | None:
 class _TxPlan:
     """Precomputed encoding data of one message."""
 
-    __slots__ = ("clamps", "conversions", "defaults", "e2e", "message", "spec")
+    __slots__ = (
+        "clamps",
+        "conversions",
+        "defaults",
+        "e2e",
+        "encoder",
+        "message",
+        "protect",
+        "spec",
+    )
 
     def __init__(self, spec: MessageSpec, message: Any) -> None:
         self.spec = spec
@@ -139,6 +152,23 @@ class _TxPlan:
             s.name: (s.minimum, s.maximum, s.is_integer) for s in spec.signals
         }
         self.conversions: dict[str, Any] = {s.name: s.conversion for s in message.signals}
+        self.protect = e2e.make_protector(spec.length, spec.e2e.data_id_list) if spec.e2e else None
+        layouts = layouts_of(message)
+        self.encoder: Encoder | None = None
+        if layouts is not None:
+            roles = {}
+            if spec.e2e is not None:
+                roles = {spec.e2e.crc_signal: "crc", spec.e2e.counter_signal: "counter"}
+            self.encoder = make_encoder(
+                spec.name,
+                spec.length,
+                [
+                    EncodedSignal(
+                        layout, s.minimum, s.maximum, s.initial, roles.get(s.name, "value")
+                    )
+                    for layout, s in zip(layouts, spec.signals, strict=True)
+                ],
+            )
 
 
 class Codec:
@@ -264,6 +294,9 @@ class Codec:
 
     @staticmethod
     def _make_decoder(message: Any) -> Decoder:
+        layouts = layouts_of(message)
+        if layouts is not None:
+            return make_unpacker(str(message.name), int(message.length), layouts)
         decode = message.decode
 
         def decoder(data: bytes | bytearray) -> dict[str, SignalValue]:
@@ -364,19 +397,30 @@ class Codec:
         Signals not given take their initial value. ``counter`` (0..15) is the E2E alive
         counter; ``None`` uses and advances this codec's own per-message counter.
         """
-        plan = self._plan(message_name)
-        merged = self._clamped_values(plan, values)
+        return self._payload(self._plan(message_name), values, counter)
+
+    def _payload(self, plan: _TxPlan, values: Mapping[str, Any], counter: int | None) -> bytearray:
         protection = plan.e2e
         if protection is not None:
             if counter is None:
-                counter = self._tx_counters[message_name]
-                self._tx_counters[message_name] = (counter + 1) & 0x0F
+                counter = self._tx_counters[plan.spec.name]
+                self._tx_counters[plan.spec.name] = (counter + 1) & 0x0F
             counter &= 0x0F
-            merged[protection.crc_signal] = 0
-            merged[protection.counter_signal] = counter
-        payload = bytearray(plan.message.encode(merged, scaling=True, padding=False, strict=False))
-        if protection is not None and counter is not None:
-            e2e.protect(payload, counter, protection.data_id_list)
+        encoder = plan.encoder
+        encoded = encoder(values, counter or 0) if encoder is not None else None
+        if encoded is None:  # a signal of another kind than the encoder's, or an unknown name
+            merged = self._clamped_values(plan, values)
+            if protection is not None:
+                merged[protection.crc_signal] = 0
+                merged[protection.counter_signal] = counter
+            payload = bytearray(
+                plan.message.encode(merged, scaling=True, padding=False, strict=False)
+            )
+        else:
+            payload, clamped = encoded
+            self.clamped_values += clamped
+        if plan.protect is not None and counter is not None:
+            plan.protect(payload, counter)
         return payload
 
     def encode(
@@ -388,8 +432,9 @@ class Codec:
         timestamp_s: float = 0.0,
     ) -> can.Message:
         """Encode one frame (see :meth:`encode_payload`) as a python-can message."""
-        spec = self._plan(message_name).spec
-        payload = self.encode_payload(message_name, values, counter)
+        plan = self._plan(message_name)
+        spec = plan.spec
+        payload = self._payload(plan, values, counter)
         return can.Message(
             timestamp=timestamp_s,
             arbitration_id=spec.frame_id,

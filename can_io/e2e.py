@@ -10,15 +10,14 @@ Frame layout (fixed by profile 2 and checked against the DBC when it is loaded):
   nibble was corrupted fails the CRC even when its payload happens to look plausible.
 
 This is exactly what ``cantools.autosar.end_to_end.compute_profile2_crc(payload, data_id)``
-computes; the tests pin the equality. Implemented over ``crccheck`` directly so that only
-:mod:`can_io.codec` imports cantools.
+computes (over ``crccheck``'s generic CRC); the tests pin the equality. Computed here from a
+256-entry table, one lookup per byte, since every frame sent and received runs it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
-from crccheck.crc import Crc8Autosar
+from collections.abc import Callable, Sequence
+from typing import Any
 
 PROFILE2_DATA_ID_COUNT = 16
 COUNTER_MODULO = 16
@@ -26,17 +25,39 @@ CRC_BYTE_INDEX = 0
 COUNTER_BYTE_INDEX = 1
 MIN_PROFILE2_LENGTH = 2
 
-_crc8_h2f = Crc8Autosar.calc
+CRC8_H2F_POLYNOMIAL = 0x2F
+
+
+def _crc8_table(polynomial: int) -> tuple[int, ...]:
+    """The CRC of each single byte (MSB first, no reflection), for one lookup per byte."""
+    table = []
+    for byte in range(256):
+        crc = byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ polynomial) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+        table.append(crc)
+    return tuple(table)
+
+
+_TABLE = _crc8_table(CRC8_H2F_POLYNOMIAL)
 
 
 def crc8_h2f(data: bytes | bytearray) -> int:
     """CRC8-H2F (AUTOSAR CRC8 0x2F) of ``data``; the check value of b"123456789" is 0xDF."""
-    return int(_crc8_h2f(data))
+    table = _TABLE
+    crc = 0xFF
+    for byte in data:
+        crc = table[crc ^ byte]
+    return crc ^ 0xFF
 
 
 def profile2_crc(payload: bytes | bytearray, data_id: int) -> int:
     """The profile 2 CRC of ``payload`` (byte 0 is the CRC slot and is ignored)."""
-    return int(_crc8_h2f(bytes(payload[1:]) + bytes((data_id & 0xFF,))))
+    table = _TABLE
+    crc = 0xFF
+    for index in range(1, len(payload)):
+        crc = table[crc ^ payload[index]]
+    return table[crc ^ (data_id & 0xFF)] ^ 0xFF
 
 
 def counter_of(payload: bytes | bytearray) -> int:
@@ -56,6 +77,59 @@ def check(payload: bytes | bytearray, data_id_list: Sequence[int]) -> bool:
     if len(payload) < MIN_PROFILE2_LENGTH:
         return False
     return payload[CRC_BYTE_INDEX] == profile2_crc(payload, data_id_list[payload[1] & 0x0F])
+
+
+Checker = Callable[[bytes | bytearray], bool]
+Protector = Callable[[bytearray, int], None]
+
+
+def _crc_lines(length: int) -> list[str]:
+    """Source lines folding bytes 1..length-1 of ``d`` into ``c`` (unrolled: the loop and its
+    index arithmetic cost more than the lookups)."""
+    lines = ["    c = 0xFF"]
+    lines += [f"    c = T[c ^ d[{index}]]" for index in range(1, length)]
+    return lines
+
+
+def _generated(source: str, name: str, data_id_list: Sequence[int], what: str) -> Any:
+    namespace: dict[str, Any] = {"T": _TABLE, "IDS": tuple(data_id_list)}
+    exec(compile(source, f"<{what}>", "exec"), namespace)
+    return namespace[name]
+
+
+def make_checker(length: int, data_id_list: Sequence[int]) -> Checker:
+    """:func:`check` for payloads of exactly ``length`` bytes of one message, generated for
+    speed (every received frame runs it); ``False`` for a payload of another length."""
+    if length < MIN_PROFILE2_LENGTH:
+        raise ValueError(f"E2E profile 2 needs at least {MIN_PROFILE2_LENGTH} bytes, got {length}")
+    source = "\n".join(
+        [
+            "def check(d):",
+            f"    if len(d) != {length}:",
+            "        return False",
+            *_crc_lines(length),
+            "    return d[0] == T[c ^ IDS[d[1] & 0x0F]] ^ 0xFF",
+        ]
+    )
+    checker: Checker = _generated(source, "check", data_id_list, f"profile 2 check, {length} B")
+    return checker
+
+
+def make_protector(length: int, data_id_list: Sequence[int]) -> Protector:
+    """:func:`protect` for payloads of ``length`` bytes of one message, generated for speed."""
+    if length < MIN_PROFILE2_LENGTH:
+        raise ValueError(f"E2E profile 2 needs at least {MIN_PROFILE2_LENGTH} bytes, got {length}")
+    source = "\n".join(
+        [
+            "def protect(d, counter):",
+            "    counter &= 0x0F",
+            "    d[1] = (d[1] & 0xF0) | counter",
+            *_crc_lines(length),
+            "    d[0] = T[c ^ IDS[counter]] ^ 0xFF",
+        ]
+    )
+    protector: Protector = _generated(source, "protect", data_id_list, f"profile 2, {length} B")
+    return protector
 
 
 def parse_data_id_list(text: str) -> tuple[int, ...]:

@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, fields
+from math import isfinite
 
 import can
 
@@ -94,11 +95,11 @@ class BusRxCounters:
 class _MessageState:
     __slots__ = (
         "accepted",
+        "check",
         "counter_losses",
         "counter_repetitions",
         "counter_sequence_errors",
         "crc_errors",
-        "data_id_list",
         "decode",
         "dlc_errors",
         "error_level",
@@ -118,7 +119,9 @@ class _MessageState:
         self.spec = spec
         self.decode = codec.decoder(spec.name)
         self.length = spec.length
-        self.data_id_list = spec.e2e.data_id_list if spec.e2e else None
+        self.check = (
+            e2e.make_checker(spec.length, spec.e2e.data_id_list) if spec.e2e is not None else None
+        )
         self.timeout_s = (
             timeout_cycles * spec.cycle_time_s if spec.cycle_time_s is not None else math.inf
         )
@@ -194,49 +197,44 @@ class RxSupervisor:
         Never raises, whatever the frame holds.
         """
         try:
-            return self._process(frame, now_s)
-        except Exception:  # a malformed object must not stop the loop; count and drop it
-            self._unknown_ids += 1
-            return False
-
-    def _process(self, frame: can.Message, now_s: float) -> bool:
-        self._frames += 1
-        if not math.isfinite(now_s):  # a broken clock must not poison the timestamps
-            self._unknown_ids += 1
-            return False
-        if self._start_s is None:
-            self._start_s = now_s
-        if frame.is_error_frame:
-            self._error_frames += 1
-            return False
-        self._last_frame_s = now_s
-        self._bus_seen = True
-        self._bus_timed_out = False
-        if frame.is_remote_frame:
-            self._remote_frames += 1
-            return False
-        state = None if frame.is_extended_id else self._by_id.get(frame.arbitration_id)
-        if state is None:
-            self._unknown_ids += 1
-            return False
-        data = frame.data
-        if data is None or frame.dlc != state.length or len(data) != state.length or frame.is_fd:
-            state.dlc_errors += 1
-            self._reject(state)
-            return False
-        data_id_list = state.data_id_list
-        counter = -1
-        if data_id_list is not None:
-            if not e2e.check(data, data_id_list):
-                state.crc_errors += 1
+            # one function, no helper calls on the path of a good frame: every received
+            # frame runs it
+            self._frames += 1
+            if not isfinite(now_s):  # a broken clock must not poison the timestamps
+                self._unknown_ids += 1
+                return False
+            if self._start_s is None:
+                self._start_s = now_s
+            if frame.is_error_frame:
+                self._error_frames += 1
+                return False
+            self._last_frame_s = now_s
+            self._bus_seen = True
+            self._bus_timed_out = False
+            if frame.is_remote_frame:
+                self._remote_frames += 1
+                return False
+            state = None if frame.is_extended_id else self._by_id.get(frame.arbitration_id)
+            if state is None:
+                self._unknown_ids += 1
+                return False
+            data = frame.data
+            length = state.length
+            if data is None or frame.dlc != length or len(data) != length or frame.is_fd:
+                state.dlc_errors += 1
                 self._reject(state)
                 return False
-            counter = data[1] & 0x0F
-            last = state.last_counter
-            state.last_counter = counter
-            if last is not None:
-                delta = (counter - last) & 0x0F
-                if delta != 1:
+            check = state.check
+            if check is not None:
+                if not check(data):
+                    state.crc_errors += 1
+                    self._reject(state)
+                    return False
+                counter = data[1] & 0x0F
+                last = state.last_counter
+                state.last_counter = counter
+                if last is not None and (counter - last) & 0x0F != 1:
+                    delta = (counter - last) & 0x0F
                     if delta == 0:
                         state.counter_repetitions += 1
                     elif delta <= self._max_delta_counter:
@@ -245,14 +243,17 @@ class RxSupervisor:
                         state.counter_sequence_errors += 1
                     self._reject(state)
                     return False
-        state.values = state.decode(data)
-        state.has_value = True
-        state.accepted += 1
-        state.last_accepted_s = now_s
-        state.timed_out = False
-        if state.error_level > 0:
-            state.error_level -= 1
-        return True
+            state.values = state.decode(data)
+            state.has_value = True
+            state.accepted += 1
+            state.last_accepted_s = now_s
+            state.timed_out = False
+            if state.error_level:
+                state.error_level -= 1
+            return True
+        except Exception:  # a malformed object must not stop the loop; count and drop it
+            self._unknown_ids += 1
+            return False
 
     def _reject(self, state: _MessageState) -> None:
         if state.error_level < self._error_level_cap:

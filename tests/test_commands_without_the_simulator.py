@@ -100,7 +100,7 @@ def test_the_base_install_is_the_tcu_and_the_can_layer_and_the_sim_extra_the_res
             re.split(r"[<>=\[ ;]", item, maxsplit=1)[0].replace("-", "_") for item in requirements
         }
 
-    assert names(project["dependencies"]) == {"python_can", "cantools", "crccheck"}
+    assert names(project["dependencies"]) == {"python_can", "cantools"}
     assert names(project["optional-dependencies"]["sim"]) == set(SIMULATOR_ONLY)
 
 
