@@ -20,6 +20,9 @@ import can
 from can_io.codec import ALL_BUSES, LOGICAL_BUSES, Codec
 
 DEFAULT_INTERFACE = "virtual"
+IN_PROCESS_INTERFACES = ("virtual", "memory")
+"""Interfaces whose channels reach only the process that opened them: python-can's ``virtual``
+and this project's ``memory`` (can_io/memory_bus.py, the lockstep co-simulation's)."""
 DEFAULT_CHANNEL = "spring_amt"
 DEFAULT_BITRATE_BIT_S = 1_000_000
 """Default nominal bitrate of both logical buses (see docs/can-contract.md, bus load)."""

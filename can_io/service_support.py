@@ -17,7 +17,7 @@ from typing import Any
 
 import can
 
-from can_io.bus import BusConfig, BusesConfig
+from can_io.bus import IN_PROCESS_INTERFACES, BusConfig, BusesConfig
 from can_io.codec import Codec
 
 
@@ -139,7 +139,7 @@ def log_channel_of(buses: BusesConfig) -> str:
     (SocketCAN's can0, udp_multicast's group), vcan0 for the in-process virtual bus (a log
     canplayer replays onto vcan0)."""
     bus = buses.pt
-    if bus.interface == "virtual":
+    if bus.interface in IN_PROCESS_INTERFACES:
         return "vcan0"
     channel = bus.channel
     if channel and all(ch.isalnum() or ch in "._-:" for ch in channel):
@@ -151,7 +151,7 @@ def in_process_bus_note(buses: BusesConfig) -> str | None:
     """A line for the log when a bus is python-can's ``virtual`` one: it reaches only the
     process that opened it, so a service started on it in another terminal never meets this
     one."""
-    if "virtual" not in (buses.act.interface, buses.pt.interface):
+    if not {buses.act.interface, buses.pt.interface} & set(IN_PROCESS_INTERFACES):
         return None
     return (
         "note: the virtual bus reaches only this process; for a peer in another process use "

@@ -1,4 +1,4 @@
-"""Run the TCU service and the plant service together in one process on a virtual bus.
+"""Run the TCU service and the plant service together in one process on an in-process bus.
 
 Lockstep (default): both services tick alternately through their lockstep ports, so the run
 is deterministic and as fast as the machine allows. Real time: each service runs its own
@@ -104,7 +104,8 @@ def run_cosim(
     record_path: Path | None = None,
     on_tick: Callable[[TcuService, PlantService], None] | None = None,
 ) -> CosimResult:
-    """Run ``scenario``; both services on one ``virtual`` channel of their own.
+    """Run ``scenario``; both services on one in-process channel of their own (``memory``,
+    can_io/memory_bus.py: python-can's ``virtual`` with one shallow copy per frame).
 
     Fault injection (see docs/faults.md): ``plant_frame_faults`` / ``tcu_frame_faults`` alter
     what the plant / the TCU sends, ``plant_faults`` the plant itself; ``record_path`` is the
@@ -112,7 +113,7 @@ def run_cosim(
     """
     codec = Codec()
     buses = BusesConfig.shared(
-        BusConfig(interface="virtual", channel=channel or f"cosim-{uuid.uuid4().hex[:12]}")
+        BusConfig(interface="memory", channel=channel or f"cosim-{uuid.uuid4().hex[:12]}")
     )
     tcu_config = ServiceConfig(
         buses=buses,

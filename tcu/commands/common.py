@@ -54,7 +54,7 @@ def open_tester_bus(args: argparse.Namespace) -> tuple[str, Codec, can.BusABC]:
     """The powertrain bus a tester command (``tcu shift``, ``tcu clear-faults``) sends on, from
     ``--config`` and the bus options: (channel name, codec, open bus). The in-process virtual
     bus is refused, since no TCU in another process hears it."""
-    from can_io.bus import BusOpenError, open_bus
+    from can_io.bus import IN_PROCESS_INTERFACES, BusOpenError, open_bus
     from can_io.codec import Codec, ContractError
     from tcu.service import ServiceConfigError, load_service_config, with_bus_overrides
 
@@ -62,7 +62,7 @@ def open_tester_bus(args: argparse.Namespace) -> tuple[str, Codec, can.BusABC]:
         config = with_bus_overrides(
             load_service_config(args.config), args.interface, args.channel, args.bitrate
         )
-        if config.buses.pt.interface == "virtual":
+        if config.buses.pt.interface in IN_PROCESS_INTERFACES:
             raise UserError(
                 "the virtual bus reaches only this process, so no TCU can hear the request: "
                 "give the bus the TCU runs on, e.g. --interface socketcan --channel vcan0 "
