@@ -244,11 +244,11 @@ class TcuNode:
         actuator_state = _ACTUATOR_STATES.get(int(sac["ActuatorState"]))
         inverter_state = _INVERTER_STATES.get(int(inv["InverterState"]))
         shift_request = _SHIFT_REQUESTS.get(int(request["ShiftRequest"]))
-        numbers = {
-            field: float(rx.values(message)[signal])
-            for message, fields in self.input_signals.items()
-            for signal, field in fields.items()
-        }
+        numbers: dict[str, float] = {}
+        for message, fields in self.input_signals.items():
+            values = rx.values(message)  # one copy per message, not one per signal
+            for signal, field in fields.items():
+                numbers[field] = float(values[signal])
         return TcuInputs(
             time_s=now_s,
             **numbers,

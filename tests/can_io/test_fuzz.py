@@ -2,14 +2,16 @@
 
 Each example is a batch of 100 frames (random IDs incl. the contract's, random DLCs and
 payloads, error, remote, extended and FD frames, plus mutated valid frames), 120 examples:
-12,000 frames per run. The property checked after every frame: values change only when the
-frame passes an independent check (right length, correct profile 2 CRC computed with
-cantools.autosar, counter = last accepted + 1), and every value stays within its DBC range.
+12,000 frames per run; ``FUZZ_FRAMES=100000`` runs 1000 (docs/faults.md, "Fuzz"). The property
+checked after every frame: values change only when the frame passes an independent check
+(right length, correct profile 2 CRC computed with cantools.autosar, counter = last accepted
++ 1), and every value stays within its DBC range.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import random
 
 import can
@@ -26,7 +28,7 @@ SUPERVISED = [
 ]  # fmt: skip
 CONTRACT_IDS = [spec.frame_id for spec in CODEC.messages.values()]
 FRAMES_PER_EXAMPLE = 100
-EXAMPLES = 120
+EXAMPLES = max(1, int(os.environ.get("FUZZ_FRAMES", "12000")) // FRAMES_PER_EXAMPLE)
 
 ids = st.one_of(st.sampled_from(CONTRACT_IDS), st.integers(0, 0x7FF), st.integers(0, 0x1FFFFFFF))
 random_frame = st.builds(
