@@ -269,3 +269,17 @@ def receive_pending(bus: can.BusABC, max_frames: int = 1000) -> list[can.Message
     except Exception:  # a bus error ends this poll; supervision times the messages out
         pass
     return frames
+
+
+def drain(bus: can.BusABC) -> list[can.Message]:
+    """Every frame already waiting on ``bus``, without waiting: in one call where the bus
+    offers one (the in-process ``memory`` channel's ``drain``), else frame by frame. Never
+    raises."""
+    drain_all = getattr(bus, "drain", None)
+    if drain_all is None:
+        return receive_pending(bus)
+    try:
+        frames: list[can.Message] = drain_all()
+    except Exception:  # a bus error ends this poll; supervision times the messages out
+        return []
+    return frames

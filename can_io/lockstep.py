@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import can
 
-from can_io.bus import distinct_buses
+from can_io.bus import distinct_buses, drain
 from can_io.codec import Codec
 
 TICK_DONE_MESSAGE = "SIM_TickDone"
@@ -238,21 +238,23 @@ class LockstepPort:
                 )
 
     def _poll(self) -> None:
-        """Read what has arrived on every channel (waiting at most a short poll timeout)."""
+        """Read what has arrived on every channel (waiting at most a short poll timeout for
+        the first frame of a channel where none waits)."""
         for channel, bus in enumerate(self._buses):
-            timeout = self._poll_timeout_s
-            while True:
+            frames = drain(bus)
+            if not frames:
                 try:
-                    frame = bus.recv(timeout=timeout)
+                    first = bus.recv(timeout=self._poll_timeout_s)
                 except Exception:  # a bus error: the peer timeout handles lasting trouble
-                    frame = None
-                if frame is None:
-                    break
-                timeout = 0.0
-                self._accept(frame, channel)
+                    first = None
+                if first is None:
+                    continue
+                frames = [first, *drain(bus)]
+            now = self._wall_clock_s()
+            for frame in frames:
+                self._accept(frame, channel, now)
 
-    def _accept(self, frame: can.Message, channel: int) -> None:
-        now = self._wall_clock_s()
+    def _accept(self, frame: can.Message, channel: int, now: float) -> None:
         if frame.is_error_frame or frame.is_remote_frame or frame.is_extended_id:
             self._foreign.append(frame)
             return

@@ -17,8 +17,8 @@ from can_io.bus import (
     BusesConfig,
     FrameRouter,
     distinct_buses,
+    drain,
     open_buses,
-    receive_pending,
     shutdown_buses,
 )
 from can_io.codec import Codec
@@ -79,7 +79,7 @@ class NodeIo:
         """Every frame waiting on the buses (real time: in lockstep the port hands them over)."""
         frames: list[can.Message] = []
         for bus in distinct_buses(self.buses):
-            frames.extend(receive_pending(bus))
+            frames.extend(drain(bus))
         return frames
 
     def exchange(self, frames: list[can.Message], now_s: float, step: NodeStep) -> None:
