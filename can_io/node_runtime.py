@@ -15,6 +15,7 @@ configuration, its node and that tick.
 
 from __future__ import annotations
 
+import gc
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -130,6 +131,12 @@ class NodeRuntime:
                     settings.gc_freeze,
                     settings.timer_slack_ns,
                 )
+                if not settings.gc_freeze:
+                    # what start-up made (modules, the contract, the calibration) leaves the
+                    # collector's sight: a full collection would walk it all inside a tick
+                    # (13 ms for the TCU's 32 000 objects, 52 ms for the plant's 105 000)
+                    gc.collect()
+                    gc.freeze()
                 self.scheduler.run(duration_s=duration_s)
             else:
                 self.start()

@@ -25,7 +25,7 @@ _PHASE_COLOURS = {
 def plot_shift(result: CosimResult, path: Path) -> None:
     """Write the figure to ``path`` (PNG)."""
     recorder = result.plant.nodes.recorder
-    if recorder is None or not recorder.rows:
+    if recorder is None or not len(recorder):
         raise ValueError("nothing was recorded to plot")
     trace = recorder.trace()
     t_ms = np.asarray(trace.time_s) * 1e3

@@ -14,9 +14,11 @@ The inverter likewise falls back to zero torque when TCU_MotorCmd times out.
 
 from __future__ import annotations
 
+import dataclasses
+import operator
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import can
 import numpy as np
@@ -100,17 +102,32 @@ def driver_torque_at(initial_nm: float, steps: tuple[TorqueStep, ...], time_s: f
     return torque_nm
 
 
+_ROW = operator.attrgetter(*(f.name for f in dataclasses.fields(PlantOutputs)))
+
+
 @dataclass
 class TraceRecorder:
-    """Plant outputs sampled once per node tick, for the shift metrics."""
+    """Plant outputs sampled once per node tick, for the shift metrics.
 
-    rows: list[PlantOutputs] = field(default_factory=list)
+    Kept as plain tuples: a tuple of numbers leaves the garbage collector's sight, where an
+    object per tick would make every full collection of a long real-time run walk all of them
+    (a 95 ms stall of the plant after 4 s was one; 600 000 rows cost 180 ms per collection).
+    """
+
+    rows: list[tuple[Any, ...]] = field(default_factory=list)
 
     def append(self, outputs: PlantOutputs) -> None:
-        self.rows.append(outputs)
+        self.rows.append(_ROW(outputs))
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def last(self) -> PlantOutputs | None:
+        """The latest outputs recorded, or None before the first tick."""
+        return PlantOutputs(*self.rows[-1]) if self.rows else None
 
     def trace(self, start_s: float = -np.inf, end_s: float = np.inf) -> ShiftTrace:
-        selected = [row for row in self.rows if start_s <= row.time_s <= end_s]
+        selected = [PlantOutputs(*row) for row in self.rows if start_s <= row[0] <= end_s]
         return ShiftTrace.from_outputs(selected)
 
 

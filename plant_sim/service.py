@@ -363,11 +363,11 @@ class PlantService:
     def shift_results(self) -> list[ShiftResult]:
         """KPIs of every shift the driver requested, each from its request to the next one."""
         recorder = self.nodes.recorder
-        if recorder is None or not recorder.rows:
+        if recorder is None or not len(recorder):
             return []
         events = list(self.config.scenario.shifts)
         results: list[ShiftResult] = []
-        end_of_run = recorder.rows[-1].time_s
+        end_of_run = recorder.rows[-1][0]  # the last row's time
         config = metric_config(self.config.params)
         for index, event in enumerate(events):
             if event.at_s > end_of_run:

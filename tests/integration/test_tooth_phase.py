@@ -35,4 +35,5 @@ def test_the_engagement_completes_from_every_tooth_phase(
     assert ShiftPhase.SAFE_NEUTRAL not in phases
     engage_entries = sum(1 for p in phases if p is ShiftPhase.ENGAGE)
     assert engage_entries == 1, f"engagement retried: {phases}"
-    assert result.recorder.rows[-1].engaged_gear == gear
+    last = result.recorder.last()
+    assert last is not None and last.engaged_gear == gear
