@@ -27,7 +27,7 @@ and :meth:`RxSupervisor.process` and :meth:`RxSupervisor.update` never raise.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, fields
 from math import isfinite
 
@@ -302,6 +302,13 @@ class RxSupervisor:
         """True when the message's values are fresh and trustworthy."""
         state = self._state(message_name)
         return state.has_value and not state.timed_out and state.error_level < self._error_threshold
+
+    def latest(self, message_name: str) -> Mapping[str, SignalValue]:
+        """The values of the last accepted frame (initial values before the first one), not
+        copied: each accepted frame brings a new mapping and never changes an old one, so it
+        can be read without a copy every tick. Values persist when the message becomes
+        invalid; check :meth:`valid`."""
+        return self._state(message_name).values
 
     def values(self, message_name: str) -> dict[str, SignalValue]:
         """Physical values of the last accepted frame (initial values before the first one).

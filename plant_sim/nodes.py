@@ -221,7 +221,7 @@ class PlantNodes:
         motor_ok = self.rx.valid("TCU_MotorCmd")
         if shift_ok:
             self._actuator_commanded = True
-            shift = self.rx.values("TCU_ShiftCmd")
+            shift = self.rx.latest("TCU_ShiftCmd")
             enable = bool(shift["ShiftActuatorEnable"])
             force_n = float(shift["ShiftForceRequest_N"]) if enable else 0.0
             self.actuator_state = ActuatorState.ACTIVE if enable else ActuatorState.READY
@@ -237,7 +237,7 @@ class PlantNodes:
             )
         if motor_ok:
             self._inverter_commanded = True
-            motor = self.rx.values("TCU_MotorCmd")
+            motor = self.rx.latest("TCU_MotorCmd")
             mode = int(motor["MotorModeRequest"])
             if mode not in (MotorMode.OFF, MotorMode.TORQUE, MotorMode.SPEED):
                 mode = MotorMode.OFF

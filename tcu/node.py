@@ -238,15 +238,15 @@ class TcuNode:
     # ----------------------------------------------------------------- mapping
     def _inputs(self, now_s: float) -> TcuInputs:
         rx = self.rx
-        sac = rx.values("SAC_Status")
-        inv = rx.values("INV_Status")
-        request = rx.values("VCU_Request")
+        sac = rx.latest("SAC_Status")
+        inv = rx.latest("INV_Status")
+        request = rx.latest("VCU_Request")
         actuator_state = _ACTUATOR_STATES.get(int(sac["ActuatorState"]))
         inverter_state = _INVERTER_STATES.get(int(inv["InverterState"]))
         shift_request = _SHIFT_REQUESTS.get(int(request["ShiftRequest"]))
         numbers: dict[str, float] = {}
         for message, fields in self.input_signals.items():
-            values = rx.values(message)  # one copy per message, not one per signal
+            values = rx.latest(message)
             for signal, field in fields.items():
                 numbers[field] = float(values[signal])
         return TcuInputs(

@@ -269,3 +269,15 @@ def test_process_never_raises_on_garbage_objects(codec: Codec) -> None:
     supervisor.update(0.005)
     assert supervisor.valid("SAC_Status")
     assert _position(supervisor) == pytest.approx(0.002)
+
+
+def test_latest_values_are_not_copied_and_an_accepted_frame_never_changes_the_old_ones() -> None:
+    codec = Codec()
+    rx = RxSupervisor(codec, ["SAC_Status"])
+    rx.process(codec.encode("SAC_Status", {"SleevePosition_m": 0.001}, counter=0), 0.0)
+    before = rx.latest("SAC_Status")
+    assert rx.latest("SAC_Status") is before  # no copy per read
+    rx.process(codec.encode("SAC_Status", {"SleevePosition_m": 0.002}, counter=1), 0.001)
+    assert before["SleevePosition_m"] == pytest.approx(0.001)  # the old mapping kept its values
+    assert rx.latest("SAC_Status")["SleevePosition_m"] == pytest.approx(0.002)
+    assert rx.latest("SAC_Status") == rx.values("SAC_Status")
