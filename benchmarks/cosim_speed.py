@@ -1,11 +1,11 @@
 """Lockstep co-simulation speed: simulated seconds per wall second for one full shift, the TCU
-service and the plant service together in one process on python-can's virtual bus
+service and the plant service together in one process on the in-process bus (interface "memory")
 (:func:`cosim.run.run_cosim` with ``CosimScenario.single_shift()`` cut to 1 s: a 1 → 2 upshift
 requested at 0.1 s, 1 s simulated, as in the earlier results).
 
 Baselines: real time (1 simulated s per wall s, what a HIL rig gives) and the bus-free
 reference run (:func:`cosim.offline.run_offline`: the same TCU core and plant coupled directly
-through their I/O types), which shows what the CAN path (codec, E2E, supervision, virtual bus,
+through their I/O types), which shows what the CAN path (codec, E2E, supervision, in-process bus,
 lockstep markers) costs. Import and first-call (numba cache load) time are measured in a fresh
 process and reported separately; the timed runs are warm.
 
@@ -70,7 +70,7 @@ def run(quick: bool) -> list[BenchResult]:
         offline_walls.append(time.perf_counter() - t0)
     sim_s = scenario.duration_s
     bus = repeated(
-        "lockstep over the virtual bus (run_cosim)",
+        "lockstep over the in-process bus (run_cosim)",
         "ours",
         [sim_s / w for w in bus_walls],
         "sim s / wall s",
@@ -97,7 +97,7 @@ def run(quick: bool) -> list[BenchResult]:
     ]
     bench = BenchResult(
         name="cosim_lockstep",
-        title=f"lockstep co-simulation, TCU + plant on the virtual bus, {sim_s:g} s single shift",
+        title=f"lockstep co-simulation, TCU + plant on an in-process bus, {sim_s:g} s shift",
         baseline="real time (1.0) and the bus-free reference coupling (run_offline)",
         method=f"wall time of run_cosim(single_shift cut to {SIMULATED_S:g} s), "
         f"{repeats} warm runs interleaved with the bus-free run",

@@ -4,7 +4,7 @@
 # Prints the suite's wall time. Exit status: pytest's, except that "no tests ran" (pytest's 5)
 # is a failure here too (status 1); 124/125 come from run-in-vm (timeout / VM not ready).
 #
-# Usage: deploy/vm/test-vcan.sh [PYTEST_ARGS...]     (default: tests/vcan -q)
+# Usage: deploy/vm/test-vcan.sh [PYTEST_ARGS...]     (default: tests/vcan -q --durations=12)
 # Environment: TEST_VCAN_TIMEOUT_S (default 1800) bounds the whole VM run.
 set -uo pipefail
 
@@ -16,7 +16,7 @@ python=$project_dir/.venv/bin/python
     echo "test-vcan: $python missing: create the project's virtual environment first (make test)" >&2
     exit 125
 }
-[ "$#" -gt 0 ] || set -- tests/vcan -q
+[ "$#" -gt 0 ] || set -- tests/vcan -q --durations=12  # the slowest tests: where the time goes
 
 start_s=$(date +%s.%N)
 TCU_REQUIRE_VCAN=1 "$script_dir/run-in-vm" --timeout "${TEST_VCAN_TIMEOUT_S:-1800}" -- \
