@@ -3,13 +3,12 @@
 ``tcu run`` and ``plant-sim run`` as two processes at SCHED_FIFO priority (``chrt -f``) on a
 cross-process bus, python-can's ``udp_multicast`` inside a private network namespace with only
 loopback (``unshare -n``: nothing leaves the machine), the plant's driver asking for a shift
-every ``--shift-every`` seconds. Both write their traffic logs; afterwards the gaps between
-consecutive TCU_ShiftCmd frames are read from both: as the TCU sent them (its own log) and as
-the plant received them (what an actuator on the bus sees; its command timeout is 10 ms).
-For every gap above ``--stall-ms`` it says whether the plant's own frames (SAC_Status, as the
-TCU received them) stopped at the same time, a stall of the whole machine rather than of the
-TCU process, and the TCU's and the plant's closing lines give their schedulers' overruns and
-lateness.
+every ``--shift-every`` seconds. Both write their traffic logs (the TCU's can be left out);
+afterwards the gaps between consecutive TCU_ShiftCmd frames are read from them: as the plant
+received them (what an actuator on the bus sees; its command timeout is 10 ms) and as the TCU
+sent them. For every gap above ``--stall-ms`` it says whether the plant's own SAC_Status sends
+paused at the same time, a stall of the whole machine rather than of the TCU process, and the
+TCU's and the plant's closing lines give their schedulers' overruns and lateness.
 
 Needs root (network namespace, SCHED_FIFO) on Linux. Not part of ``make bench`` (it runs for
 minutes): ``.venv/bin/python -m benchmarks.realtime_gaps --duration 600 --out hil-gaps``
@@ -109,6 +108,15 @@ def stalls(
     return found
 
 
+def cpu_times_s() -> dict[str, float]:
+    """The machine's CPU time so far by kind (s, all CPUs), from /proc/stat: ``steal`` is time
+    the hypervisor gave this machine's virtual CPUs to others, during which nothing here ran."""
+    fields = Path("/proc/stat").read_text().splitlines()[0].split()[1:]
+    names = ("user", "nice", "system", "idle", "iowait", "irq", "softirq", "steal")
+    ticks_s = os.sysconf("SC_CLK_TCK")
+    return {name: int(value) / ticks_s for name, value in zip(names, fields, strict=False)}
+
+
 def plant_config(path: Path, duration_s: float, shift_every_s: float) -> None:
     shifts = []
     at_s, gear = 1.0, 2
@@ -139,38 +147,47 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         f"{shlex.quote(str(plant_toml))} --duration {args.duration + 2:g} --log "
         f"{shlex.quote(str(out / 'plant.log'))} > {shlex.quote(str(out / 'plant.out'))} 2>&1"
     )
+    tcu_log = f" --log {shlex.quote(str(out / 'tcu.log'))}" if args.tcu_log else ""
     tcu = (
         f"{chrt}{shlex.quote(str(bin_dir / 'tcu'))} run {bus} --quiet --duration "
-        f"{args.duration:g} --log {shlex.quote(str(out / 'tcu.log'))} > "
-        f"{shlex.quote(str(out / 'tcu.out'))} 2>&1"
+        f"{args.duration:g}{tcu_log} > {shlex.quote(str(out / 'tcu.out'))} 2>&1"
     )
     script = (
         "ip link set lo up; ip link set lo multicast on; ip route replace 224.0.0.0/4 dev lo; "
         f"{plant} & sleep 0.5; {tcu}; wait"
     )
+    before = cpu_times_s()
     subprocess.run(["unshare", "-n", "--", "sh", "-c", script], check=True)
+    after = cpu_times_s()
     codec = Codec()
     command_id = codec.message("TCU_ShiftCmd").frame_id
     sensor_id = codec.message("SAC_Status").frame_id
-    tcu_frames = read_log(out / "tcu.log")
     plant_frames = read_log(out / "plant.log")
-    sent = [t for t, i, d in tcu_frames if i == command_id and d == "T"]
     received = [t for t, i, d in plant_frames if i == command_id and d == "R"]
-    sensor = [t for t, i, d in tcu_frames if i == sensor_id and d == "R"]
-    if not sent or not received:
-        raise SystemExit(f"realtime_gaps: no TCU_ShiftCmd in the logs (see {out}/tcu.out)")
-    start_s = sent[0]
-    sent_gaps, received_gaps = gaps_of(sent), gaps_of(received)
-    return {
+    # the plant's own SAC_Status sends: where they pause too, the plant stood still as well
+    sensor = [t for t, i, d in plant_frames if i == sensor_id and d == "T"]
+    if not received:
+        raise SystemExit(f"realtime_gaps: no TCU_ShiftCmd in the plant's log (see {out})")
+    start_s = received[0]
+    received_gaps = gaps_of(received)
+    result: dict[str, Any] = {
         "duration_s": args.duration,
         "priority": args.priority,
         "shift_every_s": args.shift_every,
-        "sent_by_the_tcu": summary(sent_gaps, start_s),
+        "tcu_log": args.tcu_log,
+        # CPU time the host took from this machine's virtual CPUs during the run: ticks
+        # late by that much are not this project's doing
+        "cpu_stolen_s": round(after["steal"] - before["steal"], 1),
+        "cpu_idle_s": round(after["idle"] - before["idle"], 1),
         "received_by_the_plant": summary(received_gaps, start_s),
-        "stalls": stalls(sent_gaps, sensor, args.stall_ms / 1e3),
+        "stalls": stalls(received_gaps, sensor, args.stall_ms / 1e3),
         "tcu": (out / "tcu.out").read_text().strip().splitlines()[-2:],
         "plant": (out / "plant.out").read_text().strip().splitlines()[-2:],
     }
+    if args.tcu_log:
+        sent = [t for t, i, d in read_log(out / "tcu.log") if i == command_id and d == "T"]
+        result["sent_by_the_tcu"] = summary(gaps_of(sent), start_s)
+    return result
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -180,6 +197,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--priority", type=int, default=50, help="SCHED_FIFO priority, 0: none")
     parser.add_argument("--stall-ms", type=float, default=3.0, help="gaps above this are stalls")
     parser.add_argument("--out", type=Path, default=Path("hil-gaps"), help="logs and result.json")
+    parser.add_argument(
+        "--no-tcu-log",
+        dest="tcu_log",
+        action="store_false",
+        help="the TCU writes no log (the gaps are then those the plant received)",
+    )
     args = parser.parse_args(argv)
     if not args.duration >= 5.0 or not args.shift_every > 0.5:
         parser.error("--duration must be >= 5 s and --shift-every > 0.5 s")

@@ -78,6 +78,7 @@ class NodeRuntime:
         self._anchor_ns: int | None = None
         self._last_deadline_ns: int | None = None
         self._stopped = False
+        self._ended_ns: int | None = None
         self.scheduler.add_task("tick", timing.period_s, self._run_tick)
 
     def add_task(self, name: str, period_s: float, callback: TaskCallback) -> None:
@@ -85,10 +86,12 @@ class NodeRuntime:
         self.scheduler.add_task(name, period_s, callback)
 
     def now_s(self) -> float:
-        """The node's time (s) since its first tick."""
+        """The node's time (s) since its first tick; once :meth:`run` has returned, the time
+        it stopped at (what a service reports after its run, not the time its report took)."""
         if self._anchor_ns is None:
             return 0.0
-        return (self.clock.now_ns() - self._anchor_ns) / NS_PER_S
+        now_ns = self._ended_ns if self._ended_ns is not None else self.clock.now_ns()
+        return (now_ns - self._anchor_ns) / NS_PER_S
 
     def _run_tick(self, deadline_ns: int) -> None:
         if self._anchor_ns is None:
@@ -120,6 +123,12 @@ class NodeRuntime:
 
     def run(self, duration_s: float | None = None) -> None:
         """Run for ``duration_s`` (None: until stopped) or until SIGINT/SIGTERM."""
+        try:
+            self._run(duration_s)
+        finally:
+            self._ended_ns = self.clock.now_ns()
+
+    def _run(self, duration_s: float | None) -> None:
         with stop_on_signals(self.request_stop):
             if self._stopped:
                 return  # stopped before the loop began (a signal during start-up)

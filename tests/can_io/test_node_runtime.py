@@ -107,3 +107,18 @@ def test_a_real_time_run_freezes_what_start_up_made_out_of_the_collector_s_sight
     finally:
         gc.unfreeze()
         io.close()
+
+
+def test_after_its_run_a_node_reports_the_time_it_stopped_at_not_the_time_since() -> None:
+    clock = ManualClock()
+    io = NodeIo(CODEC, ["TCU"], _buses(), now_s=lambda: 0.0)
+    runtime = NodeRuntime(io, NodeTiming(0.001, first_dt_s=0.0), Ticks(), clock=clock)
+    try:
+        runtime.run(duration_s=0.01)
+        stopped_s = runtime.now_s()
+        clock.advance_s(40.0)  # the plant computing its shift KPIs after the run
+        assert runtime.now_s() == stopped_s
+        assert stopped_s == pytest.approx(0.009, abs=0.0015)
+    finally:
+        gc.unfreeze()
+        io.close()
