@@ -8,9 +8,10 @@ fixed-rate scheduler on it, the lockstep ticks, and running until a duration, SI
   tick and hands over exactly the frames they sent in it. Simulated time advances one period
   per tick, so a run is reproducible bit for bit whatever the machine speed.
 
-Either way the node's tick gets the tick's frames, its time (s since the first tick, on the
-scheduler's grid of deadlines) and the time since the previous tick; a service is its
-configuration, its node and that tick.
+Either way the node's tick gets the tick's frames, its time (s since the first tick: in
+lockstep the deadline itself, in real time the moment the tick starts, its deadline plus its
+lateness) and the time since the previous tick; a service is its configuration, its node and
+that tick.
 """
 
 from __future__ import annotations
@@ -76,7 +77,7 @@ class NodeRuntime:
         self._tick = tick
         self._pending: list[can.Message] = []
         self._anchor_ns: int | None = None
-        self._last_deadline_ns: int | None = None
+        self._last_tick_ns: int | None = None
         self._stopped = False
         self._ended_ns: int | None = None
         self.scheduler.add_task("tick", timing.period_s, self._run_tick)
@@ -96,10 +97,15 @@ class NodeRuntime:
     def _run_tick(self, deadline_ns: int) -> None:
         if self._anchor_ns is None:
             self._anchor_ns = deadline_ns
-        now_s = (deadline_ns - self._anchor_ns) / NS_PER_S
-        last_ns = self._last_deadline_ns
-        dt_s = self.timing.first_dt_s if last_ns is None else (deadline_ns - last_ns) / NS_PER_S
-        self._last_deadline_ns = deadline_ns
+        # stamped with the time it runs at: a tick late by a few periods gets the frames of
+        # those periods and the whole time since the last one, not one period's dt with
+        # several periods' movement in its inputs (a TCU then took a sleeve's travel for an
+        # implausible step). In lockstep the clock stands at the deadline: the grid exactly.
+        tick_ns = max(self.clock.now_ns(), deadline_ns)
+        now_s = (tick_ns - self._anchor_ns) / NS_PER_S
+        last_ns = self._last_tick_ns
+        dt_s = self.timing.first_dt_s if last_ns is None else (tick_ns - last_ns) / NS_PER_S
+        self._last_tick_ns = tick_ns
         if self.io.port is None:
             frames = self.io.pending()
         else:

@@ -31,7 +31,7 @@ class Ticks:
         self.seen.append((len(frames), now_s, dt_s))
 
 
-def test_real_time_ticks_are_stamped_on_the_grid_and_a_late_one_gets_the_whole_step() -> None:
+def test_a_late_real_time_tick_is_stamped_when_it_runs_and_gets_the_whole_time_since() -> None:
     clock = ManualClock()
     io = NodeIo(CODEC, ["TCU"], _buses(), now_s=lambda: 0.0)
     ticks = Ticks()
@@ -40,10 +40,10 @@ def test_real_time_ticks_are_stamped_on_the_grid_and_a_late_one_gets_the_whole_s
         runtime.scheduler.run_tick()
         runtime.scheduler.run_tick()
         clock.advance_s(0.0105)  # a stall of ten periods and a half
-        runtime.scheduler.run_tick()  # the tick due at 2 ms, late
+        runtime.scheduler.run_tick()  # the tick due at 2 ms, run at 11.5 ms
         runtime.scheduler.run_tick()  # the next one still ahead on the grid: 12 ms
         times = [(round(now, 9), round(dt, 9)) for _, now, dt in ticks.seen]
-        assert times == [(0.0, 0.0), (0.001, 0.001), (0.002, 0.001), (0.012, 0.01)]
+        assert times == [(0.0, 0.0), (0.001, 0.001), (0.0115, 0.0105), (0.012, 0.0005)]
         assert runtime.ticks == 4
         assert runtime.now_s() == pytest.approx(0.012)
     finally:

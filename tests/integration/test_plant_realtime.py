@@ -21,15 +21,13 @@ def test_a_stalled_plant_falls_behind_instead_of_taking_a_long_step() -> None:
         scheduler.run_tick()
         assert plant.plant.time_s == pytest.approx(0.001)
         clock.advance_s(0.5)  # the process stalls for half a second
-        scheduler.run_tick()  # the tick due at 2 ms, late; the ones due in the stall are dropped
-        assert plant.plant.time_s == pytest.approx(0.002)
-        assert scheduler.missed_ticks > 0
-        scheduler.run_tick()  # the next one on the grid, 500 ms after the last one run
-        assert plant.plant.time_s == pytest.approx(0.002 + REALTIME_STEP_MAX_S)
+        scheduler.run_tick()  # the tick due at 2 ms runs at 501 ms: one capped step
+        assert plant.plant.time_s == pytest.approx(0.001 + REALTIME_STEP_MAX_S)
         assert plant.lag_s == pytest.approx(0.5 - REALTIME_STEP_MAX_S)
-        assert plant.now_s() == pytest.approx(0.502)  # the wall time, not the four ticks' 4 ms
-        scheduler.run_tick()
-        assert plant.plant.time_s == pytest.approx(0.003 + REALTIME_STEP_MAX_S)
+        assert plant.now_s() == pytest.approx(0.501)  # the wall time, not the three ticks' 3 ms
+        assert scheduler.missed_ticks > 0  # the ticks due in the stall are not repeated
+        scheduler.run_tick()  # the next one on the grid, 1 ms later
+        assert plant.plant.time_s == pytest.approx(0.002 + REALTIME_STEP_MAX_S)
         assert plant.overruns == 1
     finally:
         plant.close()
